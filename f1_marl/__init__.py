@@ -1,0 +1,36 @@
+"""f1_marl: multi-agent Formula 1 racing with coupled wake physics.
+
+Public API (short on purpose):
+
+* :func:`load_track` - a circuit by name or path (built-in, ``F1_MARL_TRACKS``, cache);
+* :func:`load_vehicle` - vehicle parameters from a preset with overrides;
+* :func:`load_scenario` - a race set-up (``envs/*.toml``);
+"""
+
+from f1_marl.errors import (
+    F1MarlError,
+    InvalidParameterError,
+    ScenarioError,
+    TrackFormatError,
+    TrackNotFoundError,
+)
+from f1_marl.scenario import Scenario, load_scenario
+from f1_marl.vehicle import VehicleParams, load_vehicle
+
+__version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # Lazy imports keep `import f1_marl` light (no pettingzoo, no plotting).
+    if name in ("load_track", "Track", "Mesh"):
+        from f1_marl import track
+
+        return getattr(track, name)
+    raise AttributeError(f"module 'f1_marl' has no attribute {name!r}")
+
+
+__all__ = [
+    "F1MarlError", "InvalidParameterError", "ScenarioError", "TrackFormatError",
+    "TrackNotFoundError", "Scenario", "load_scenario", "VehicleParams", "load_vehicle",
+    "load_track", "Track", "Mesh",
+]

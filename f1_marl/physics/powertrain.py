@@ -1,0 +1,55 @@
+"""Hybrid power unit (spec section 2): engine, MGU-K, battery, gearbox. Powers in W.
+
+Polynomials only, so every function works on numpy arrays and CasADi symbols alike.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from f1_marl.physics.ops import NP
+from f1_marl.vehicle import VehicleParams
+
+
+def engine_power(P_f: Any, p: VehicleParams) -> Any:
+    """Engine shaft power P_e = eta_e P_f - P_e0 [W] from fuel power P_f [W] (Willans line)."""
+    return p.eta_e * P_f - p.P_e0
+
+
+def pu_power(P_f: Any, P_k: Any, p: VehicleParams) -> Any:
+    """Power-unit power P_u = P_e + P_k [W] (engine plus MGU-K mechanical power)."""
+    return engine_power(P_f, p) + P_k
+
+
+def gearbox_power(P_u: Any, p: VehicleParams) -> Any:
+    """Power at the wheels before braking, P_g = P_u + a_g P_u^2 [W] (a_g < 0: losses)."""
+    return P_u + p.a_g * P_u * P_u
+
+
+def propulsive_power(P_f: Any, P_k: Any, P_brk: Any, p: VehicleParams) -> Any:
+    """Net propulsive power P_p = P_g - P_brk [W]."""
+    return gearbox_power(pu_power(P_f, P_k, p), p) - P_brk
+
+
+def mguk_dc_power(P_k: Any, p: VehicleParams) -> Any:
+    """MGU-K electrical power P_kdc = P_k + a_k P_k^2 [W] (> 0 deploying, < 0 harvesting)."""
+    return P_k + p.a_k * P_k * P_k
+
+
+def mguk_mech_power(P_kdc: Any, p: VehicleParams, ops: Any = NP) -> Any:
+    """Inverse of :func:`mguk_dc_power` on its physical branch: P_k [W] from P_kdc [W].
+
+    Written as 2 P_kdc / (1 + sqrt(1 + 4 a_k P_kdc)) so it stays exact as a_k -> 0.
+    """
+    return 2.0 * P_kdc / (1.0 + ops.sqrt(1.0 + 4.0 * p.a_k * P_kdc))
+
+
+def battery_power(P_k: Any, p: VehicleParams) -> Any:
+    """Battery terminal power P_b = P_kdc + P_aux [W]."""
+    return mguk_dc_power(P_k, p) + p.P_aux
+
+
+def internal_battery_power(P_k: Any, p: VehicleParams) -> Any:
+    """Internal battery power P_i = P_b + a_b P_b^2 [W]; dE_b/dt = -P_i."""
+    P_b = battery_power(P_k, p)
+    return P_b + p.a_b * P_b * P_b

@@ -1,0 +1,275 @@
+"""Scenarios: the environments as data (``envs/*.toml``), loaded and validated once.
+
+A scenario names the track and mesh, the cars (preset and per-car overrides), their
+start (time, lateral offset, battery) with optional randomization ranges for the RL
+environment's ``reset(seed)``, and the wake / collision switches. ``envs/default.toml``
+is what every command and ``parallel_env()`` use when given nothing.
+
+File format (every field optional except ``[[car]]`` entries; units SI)::
+
+    [scenario]
+    name = "default"
+    track = "compact"          # built-in name, circuit name or path
+    mesh_n = 0                 # 0: the track's default rule
+    mesh_refinement = 4.0
+    wake = true
+    collision = true
+    start = "flying"           # "flying": v, y, phi periodic over the lap; "fixed": given
+
+    [[car]]
+    name = "A"
+    preset = "f1-2025"
+    t_init = 0.0               # s
+    y_init = 0.0               # m, positive right
+    v_init = 0.0               # m/s, 0: chosen by the consumer (solver: free/periodic)
+    E_b0 = 2.0e6               # J   (any VehicleParams field may be given here)
+    dE_b_target = 0.0          # J
+    t_init_range = [0.3, 0.7]  # s, optional: reset() draws t_init uniformly from it
+    y_init_range = [-1.0, 1.0] # m, optional
+    E_b0_range = [1.5e6, 2.5e6]# J, optional
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from f1_marl._paths import data_dir
+from f1_marl.errors import InvalidParameterError, ScenarioError
+from f1_marl.vehicle import DEFAULT_PRESET, VehicleParams, load_vehicle
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+DEFAULT_SCENARIO = "default"
+_START_MODES = ("flying", "fixed")
+_RANGE_FIELDS = ("t_init_range", "y_init_range", "E_b0_range")
+_CAR_KEYS = {"name", "preset", "t_init", "y_init", "v_init", "phi_init", *_RANGE_FIELDS}
+_SCENARIO_KEYS = {
+    "name", "description", "track", "mesh_n", "mesh_refinement", "wake", "collision", "start",
+}
+
+
+@dataclass(frozen=True)
+class CarSpec:
+    """One car of a scenario: parameters and start."""
+
+    name: str
+    params: VehicleParams
+    t_init: float = 0.0  # s, time at s = 0
+    y_init: float = 0.0  # m, lateral offset at s = 0 (start = "fixed", or env reset)
+    v_init: float = 0.0  # m/s at s = 0; 0 lets the consumer choose
+    phi_init: float = 0.0  # rad at s = 0
+    t_init_range: tuple[float, float] | None = None  # s, env reset draws from it
+    y_init_range: tuple[float, float] | None = None  # m
+    E_b0_range: tuple[float, float] | None = None  # J
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A race set-up: track, mesh, cars, switches. Build with :func:`load_scenario`."""
+
+    name: str
+    cars: tuple[CarSpec, ...]
+    track_name: str = "compact"
+    mesh_n: int | None = None  # None: the track's default mesh size
+    mesh_refinement: float = 4.0
+    wake: bool = True
+    collision: bool = True
+    start: str = "flying"
+    description: str = ""
+    source: str = "<memory>"
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def car_names(self) -> tuple[str, ...]:
+        """Names of the cars, in order."""
+        return tuple(c.name for c in self.cars)
+
+    def car(self, name: str) -> CarSpec:
+        """The car called ``name`` (ScenarioError listing the names if absent)."""
+        for c in self.cars:
+            if c.name == name:
+                return c
+        raise ScenarioError(f"{self.source}: no car named {name!r}; cars: {list(self.car_names)}")
+
+    def track(self):  # -> Track; imported lazily to keep this module light
+        """The scenario's track (loaded once)."""
+        if "track" not in self._cache:
+            from f1_marl.track import load_track
+
+            self._cache["track"] = load_track(self.track_name)
+        return self._cache["track"]
+
+    def mesh(self):  # -> Mesh
+        """The scenario's mesh (built once)."""
+        if "mesh" not in self._cache:
+            self._cache["mesh"] = self.track().mesh(self.mesh_n, refinement=self.mesh_refinement)
+        return self._cache["mesh"]
+
+    def replace(self, **changes: Any) -> Scenario:
+        """Copy with top-level fields changed (a new track or mesh is reloaded)."""
+        return dataclasses.replace(self, _cache={}, **changes)
+
+    def with_car(self, name: str, **changes: Any) -> Scenario:
+        """Copy with one car changed: CarSpec fields and VehicleParams fields by keyword."""
+        spec = self.car(name)
+        car_fields = {f.name for f in dataclasses.fields(CarSpec)} - {"name", "params"}
+        spec_changes = {k: v for k, v in changes.items() if k in car_fields}
+        param_changes = {k: v for k, v in changes.items() if k not in car_fields}
+        try:
+            params = spec.params.replace(**param_changes) if param_changes else spec.params
+        except InvalidParameterError as exc:
+            raise ScenarioError(f"{self.source}: car {name!r}: {exc}") from None
+        new = dataclasses.replace(spec, params=params, **spec_changes)
+        cars = tuple(new if c.name == name else c for c in self.cars)
+        return dataclasses.replace(self, cars=cars, _cache=dict(self._cache))
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenario files shipped in ``envs/``."""
+    return sorted(path.stem for path in data_dir("envs").glob("*.toml"))
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _range(value: Any, where: str) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise ScenarioError(f"{where} must be a list [low, high], got {value!r}")
+    lo, hi = (_number(v, where) for v in value)
+    if lo > hi:
+        raise ScenarioError(f"{where} must have low <= high, got {value!r}")
+    return lo, hi
+
+
+def _parse_car(raw: Any, index: int, source: str) -> CarSpec:
+    where = f"{source}: car {index + 1}"
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{where}: must be a table")
+    name = raw.get("name", "ABCDEFGHIJ"[index] if index < 10 else f"car{index}")
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"{where}: field 'name' must be a non-empty string")
+    preset = raw.get("preset", DEFAULT_PRESET)
+    overrides = {k: v for k, v in raw.items() if k not in _CAR_KEYS}
+    try:
+        params = load_vehicle(preset, **overrides)
+    except InvalidParameterError as exc:
+        raise ScenarioError(f"{where} ({name}): {exc}") from None
+    kwargs: dict[str, Any] = {}
+    for key in ("t_init", "y_init", "v_init", "phi_init"):
+        if key in raw:
+            kwargs[key] = _number(raw[key], f"{where} ({name}): field '{key}'")
+    for key in _RANGE_FIELDS:
+        if key in raw:
+            kwargs[key] = _range(raw[key], f"{where} ({name}): field '{key}'")
+    if kwargs.get("v_init", 0.0) < 0:
+        raise ScenarioError(f"{where} ({name}): field 'v_init' must be >= 0")
+    return CarSpec(name=name, params=params, **kwargs)
+
+
+def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
+    """Build a :class:`Scenario` from parsed TOML data; errors name ``source`` and the field."""
+    extra = sorted(set(data) - {"scenario", "car"})
+    if extra:
+        raise ScenarioError(f"{source}: unknown table(s) {extra}; expected [scenario], [[car]]")
+    head = data.get("scenario", {})
+    if not isinstance(head, dict):
+        raise ScenarioError(f"{source}: [scenario] must be a table")
+    unknown = sorted(set(head) - _SCENARIO_KEYS)
+    if unknown:
+        raise ScenarioError(
+            f"{source}: [scenario]: unknown field(s) {unknown}; known: {sorted(_SCENARIO_KEYS)}"
+        )
+    raw_cars = data.get("car", [])
+    if not isinstance(raw_cars, list) or len(raw_cars) < 1:
+        raise ScenarioError(f"{source}: needs at least one [[car]] table")
+    cars = tuple(_parse_car(raw, i, source) for i, raw in enumerate(raw_cars))
+    names = [c.name for c in cars]
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"{source}: car names must be unique, got {names}")
+    kwargs: dict[str, Any] = {}
+    for key in ("wake", "collision"):
+        if key in head:
+            if not isinstance(head[key], bool):
+                raise ScenarioError(f"{source}: [scenario]: field '{key}' must be true or false")
+            kwargs[key] = head[key]
+    for key in ("name", "description", "track"):
+        if key in head and not isinstance(head[key], str):
+            raise ScenarioError(f"{source}: [scenario]: field '{key}' must be a string")
+    if "track" in head:
+        kwargs["track_name"] = head["track"]
+    if "mesh_n" in head:
+        n = head["mesh_n"]
+        if isinstance(n, bool) or not isinstance(n, int) or (n != 0 and n < 10):
+            raise ScenarioError(
+                f"{source}: [scenario]: field 'mesh_n' must be 0 (default) or an integer >= 10,"
+                f" got {n!r}"
+            )
+        kwargs["mesh_n"] = n or None
+    if "mesh_refinement" in head:
+        r = _number(head["mesh_refinement"], f"{source}: [scenario]: field 'mesh_refinement'")
+        if r < 0:
+            raise ScenarioError(f"{source}: [scenario]: field 'mesh_refinement' must be >= 0")
+        kwargs["mesh_refinement"] = r
+    if "start" in head:
+        if head["start"] not in _START_MODES:
+            raise ScenarioError(
+                f"{source}: [scenario]: field 'start' must be one of {_START_MODES},"
+                f" got {head['start']!r}"
+            )
+        kwargs["start"] = head["start"]
+    return Scenario(
+        name=head.get("name", Path(source).stem),
+        description=head.get("description", ""),
+        cars=cars,
+        source=source,
+        **kwargs,
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _read_scenario_file(path: Path) -> Scenario:
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    return parse_scenario(data, str(path))
+
+
+def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO, **changes: Any) -> Scenario:
+    """A scenario by name (``envs/<name>.toml``) or path, with top-level fields changed.
+
+    ``changes`` may hold Scenario fields (``track_name``, ``mesh_n``, ``wake``, ...); the
+    alias ``track`` is accepted for ``track_name``.
+    """
+    if isinstance(name_or_path, Scenario):
+        scenario = name_or_path
+    else:
+        path = Path(name_or_path)
+        if path.suffix != ".toml":
+            path = data_dir("envs") / f"{name_or_path}.toml"
+            if not path.is_file():
+                raise ScenarioError(
+                    f"unknown scenario {str(name_or_path)!r}: no file {path}; "
+                    f"known: {scenario_names()}"
+                )
+        elif not path.is_file():
+            raise ScenarioError(f"scenario file {path} does not exist")
+        scenario = _read_scenario_file(path.resolve())
+    if "track" in changes:
+        changes["track_name"] = changes.pop("track")
+    allowed = {f.name for f in dataclasses.fields(Scenario)} - {"_cache", "cars", "source"}
+    unknown = sorted(set(changes) - allowed)
+    if unknown:
+        raise ScenarioError(f"{scenario.source}: cannot override {unknown}; allowed: {sorted(allowed)}")
+    return scenario.replace(**changes) if changes else scenario

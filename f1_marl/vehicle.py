@@ -1,0 +1,201 @@
+"""Vehicle parameters: a frozen dataclass, TOML presets and validation.
+
+Every field is in SI units (see the field comments and ``docs/model.md``). The preset
+``f1-2025`` ships with the package in ``f1_marl/presets/f1-2025.toml``; a scenario or a
+user overrides single fields by keyword::
+
+    p = load_vehicle("f1-2025", dE_b_target=-1.0e6)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from f1_marl.errors import InvalidParameterError
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+PRESET_DIR = Path(__file__).resolve().parent / "presets"
+DEFAULT_PRESET = "f1-2025"
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Parameters of one car (spec sections 2-5). Units in the field comments."""
+
+    name: str  # preset name, for reports
+    # mass and resistances
+    m: float  # kg
+    g: float  # m/s^2
+    c_d1: float  # kg/m, drag power c_d1 v^3
+    c_d2: float  # kg, cornering drag power c_d2 |a_lat| v
+    c_roll: float  # -, rolling resistance
+    # engine and fuel
+    eta_e: float  # -, Willans efficiency
+    P_e0: float  # W, engine friction and pumping loss
+    P_f_max: float  # W, fuel power limit
+    E_f_max: float  # J per lap, fuel energy budget
+    a_g: float  # 1/W, gearbox loss coefficient (< 0)
+    # MGU-K and battery
+    P_kdc_min: float  # W (< 0)
+    P_kdc_max: float  # W (> 0)
+    P_k_abs_max: float  # W, bound on |P_k|
+    a_k: float  # 1/W (> 0)
+    a_b: float  # 1/W (> 0)
+    P_aux: float  # W
+    E_b_max: float  # J
+    E_b0: float  # J, battery energy at the start of the lap
+    dE_b_target: float  # J, E_b(S) >= E_b0 + dE_b_target
+    E_K2ES_max: float  # J per lap
+    # brakes and lateral acceleration
+    P_brk_max: float  # W
+    a_lat_min: float  # m/s^2 (< 0)
+    a_lat_max: float  # m/s^2 (> 0)
+    # performance envelope F_max(v) = c2 v^2 + c1 v + c0
+    alpha2: float  # kg/m
+    alpha1: float  # kg/s
+    alpha0: float  # N
+    beta_acc2: float  # kg/m
+    beta_acc1: float  # kg/s
+    beta_acc0: float  # N
+    beta_dec2: float  # kg/m
+    beta_dec1: float  # kg/s
+    beta_dec0: float  # N
+    # geometry and interaction
+    w_car: float  # m
+    y_gap_min: float  # m
+    t_gap_min: float  # s
+    # numerical guards
+    v_min: float  # m/s
+    phi_max: float  # rad
+    abs_eps: float  # m/s^2
+
+    def __post_init__(self) -> None:
+        _validate(self, source="VehicleParams")
+
+    def replace(self, **overrides: Any) -> VehicleParams:
+        """Copy with some fields changed (validated like a preset)."""
+        return _build({**self.as_dict(), **overrides}, source="override")
+
+    def as_dict(self) -> dict[str, Any]:
+        """All fields as a plain dict (JSON/TOML friendly)."""
+        return dataclasses.asdict(self)
+
+
+_FIELDS = {f.name: f for f in fields(VehicleParams)}
+
+# Sign rules: ">0", ">=0", "<0" or None (any finite value).
+_SIGN: dict[str, str | None] = {
+    "m": ">0", "g": ">0", "c_d1": ">=0", "c_d2": ">=0", "c_roll": ">=0",
+    "eta_e": ">0", "P_e0": ">=0", "P_f_max": ">0", "E_f_max": ">0", "a_g": "<=0",
+    "P_kdc_min": "<=0", "P_kdc_max": ">=0", "P_k_abs_max": ">0", "a_k": ">=0", "a_b": ">=0",
+    "P_aux": ">=0", "E_b_max": ">0", "E_b0": ">=0", "dE_b_target": None, "E_K2ES_max": ">=0",
+    "P_brk_max": ">0", "a_lat_min": "<0", "a_lat_max": ">0",
+    "alpha2": ">=0", "alpha1": None, "alpha0": ">0",
+    "beta_acc2": ">=0", "beta_acc1": None, "beta_acc0": ">0",
+    "beta_dec2": ">=0", "beta_dec1": None, "beta_dec0": ">0",
+    "w_car": ">0", "y_gap_min": ">0", "t_gap_min": ">0",
+    "v_min": ">0", "phi_max": ">0", "abs_eps": ">0",
+}
+_SIGN_TEXT = {">0": "> 0", ">=0": ">= 0", "<0": "< 0", "<=0": "<= 0"}
+
+
+def _sign_ok(value: float, rule: str | None) -> bool:
+    return {
+        None: True, ">0": value > 0, ">=0": value >= 0, "<0": value < 0, "<=0": value <= 0,
+    }[rule]
+
+
+def _validate(p: VehicleParams, source: str) -> None:
+    for name in _FIELDS:
+        if name == "name":
+            continue
+        value = getattr(p, name)
+        if not math.isfinite(value):
+            raise InvalidParameterError(f"{source}: field '{name}' must be finite, got {value!r}")
+        if not _sign_ok(value, _SIGN[name]):
+            raise InvalidParameterError(
+                f"{source}: field '{name}' must be {_SIGN_TEXT[_SIGN[name]]}, got {value!r}"
+            )
+    if not p.E_b0 <= p.E_b_max:
+        raise InvalidParameterError(
+            f"{source}: field 'E_b0' ({p.E_b0} J) must not exceed 'E_b_max' ({p.E_b_max} J)"
+        )
+    if p.phi_max >= math.pi / 2:
+        raise InvalidParameterError(f"{source}: field 'phi_max' must be < pi/2, got {p.phi_max}")
+    if p.eta_e > 1:
+        raise InvalidParameterError(f"{source}: field 'eta_e' must be <= 1, got {p.eta_e}")
+
+
+def _build(values: Mapping[str, Any], source: str) -> VehicleParams:
+    unknown = sorted(set(values) - set(_FIELDS))
+    if unknown:
+        raise InvalidParameterError(
+            f"{source}: unknown vehicle parameter(s) {', '.join(map(repr, unknown))}; "
+            f"known: {', '.join(_FIELDS)}"
+        )
+    missing = sorted(set(_FIELDS) - set(values))
+    if missing:
+        raise InvalidParameterError(f"{source}: missing vehicle parameter(s) {', '.join(missing)}")
+    clean: dict[str, Any] = {}
+    for name, value in values.items():
+        if name == "name":
+            if not isinstance(value, str):
+                raise InvalidParameterError(f"{source}: field 'name' must be a string")
+            clean[name] = value
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InvalidParameterError(
+                f"{source}: field '{name}' must be a number, got {value!r}"
+            )
+        clean[name] = float(value)
+    obj = VehicleParams.__new__(VehicleParams)
+    for name, value in clean.items():
+        object.__setattr__(obj, name, value)
+    _validate(obj, source)
+    return obj
+
+
+def preset_names() -> list[str]:
+    """Names of the presets shipped with the package."""
+    return sorted(path.stem for path in PRESET_DIR.glob("*.toml"))
+
+
+def read_vehicle_file(path: str | Path) -> VehicleParams:
+    """Read a vehicle TOML file (a ``[vehicle]`` table holding every field)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidParameterError(f"{path}: not valid TOML: {exc}") from None
+    if "vehicle" not in data or not isinstance(data["vehicle"], dict):
+        raise InvalidParameterError(f"{path}: needs a [vehicle] table")
+    extra = sorted(set(data) - {"vehicle"})
+    if extra:
+        raise InvalidParameterError(f"{path}: unknown table(s) {extra}; only [vehicle] is read")
+    return _build(data["vehicle"], source=str(path))
+
+
+def load_vehicle(preset: str | Path = DEFAULT_PRESET, **overrides: Any) -> VehicleParams:
+    """Vehicle parameters from a preset name (or a TOML path) with keyword overrides."""
+    path = Path(preset)
+    if not path.suffix:
+        path = PRESET_DIR / f"{preset}.toml"
+        if not path.is_file():
+            raise InvalidParameterError(
+                f"unknown vehicle preset {str(preset)!r}; known presets: {preset_names()}"
+            )
+    elif not path.is_file():
+        raise InvalidParameterError(f"vehicle file {path} does not exist")
+    base = read_vehicle_file(path)
+    if not overrides:
+        return base
+    return _build({**base.as_dict(), **overrides}, source=f"{path.name} overrides")
