@@ -273,3 +273,45 @@ def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO, **chan
     if unknown:
         raise ScenarioError(f"{scenario.source}: cannot override {unknown}; allowed: {sorted(allowed)}")
     return scenario.replace(**changes) if changes else scenario
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """Plain-data form of a scenario (JSON friendly), complete: every vehicle field."""
+    cars = []
+    for c in scenario.cars:
+        entry = {
+            "name": c.name, "params": c.params.as_dict(), "t_init": c.t_init,
+            "y_init": c.y_init, "v_init": c.v_init, "phi_init": c.phi_init,
+        }
+        for key in _RANGE_FIELDS:
+            value = getattr(c, key)
+            entry[key] = list(value) if value is not None else None
+        cars.append(entry)
+    return {
+        "name": scenario.name, "description": scenario.description,
+        "track_name": scenario.track_name, "mesh_n": scenario.mesh_n,
+        "mesh_refinement": scenario.mesh_refinement, "wake": scenario.wake,
+        "collision": scenario.collision, "start": scenario.start, "source": scenario.source,
+        "cars": cars,
+    }
+
+
+def scenario_from_dict(data: dict[str, Any]) -> Scenario:
+    """Inverse of :func:`scenario_to_dict`."""
+    from f1_marl.vehicle import _build
+
+    source = data.get("source", "<dict>")
+    cars = []
+    for entry in data["cars"]:
+        ranges = {k: tuple(entry[k]) if entry.get(k) is not None else None for k in _RANGE_FIELDS}
+        cars.append(CarSpec(
+            name=entry["name"], params=_build(entry["params"], source=f"{source}: {entry['name']}"),
+            t_init=entry["t_init"], y_init=entry["y_init"], v_init=entry["v_init"],
+            phi_init=entry["phi_init"], **ranges,
+        ))
+    return Scenario(
+        name=data["name"], description=data.get("description", ""), cars=tuple(cars),
+        track_name=data["track_name"], mesh_n=data["mesh_n"],
+        mesh_refinement=data["mesh_refinement"], wake=data["wake"],
+        collision=data["collision"], start=data["start"], source=source,
+    )

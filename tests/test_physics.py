@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from f1_marl import physics as ph
-from f1_marl.physics import CA, NP, Control, State
+from f1_marl.physics import CA, MATH, NP, Control, State
 from f1_marl.physics.aero import DOWN_LONG, DRAG_LONG
 from f1_marl.vehicle import load_vehicle
 
@@ -87,6 +87,8 @@ def test_numpy_and_casadi_agree(name, data):
     want = float(fn(NP, *args))
     got = _casadi_eval(fn, args)
     assert _close(want, got), (name, args, want, got)
+    scalar = float(fn(MATH, *args))
+    assert _close(want, scalar), (name, args, want, scalar)
 
 
 @pytest.mark.parametrize("which", ["time_derivatives", "space_derivatives", "euler_step"])
@@ -104,6 +106,9 @@ def test_dynamics_numpy_and_casadi_agree(which, data):
     got = np.array(ca.Function("f", [xs, us], [ca.vertcat(*sym)])(x, u)).ravel()
     for w, g in zip(want, got, strict=True):
         assert _close(w, g), (which, x, u, want, got)
+    scalar = func(State(*x), Control(*u), *extra, gamma, theta, c_x, P, MATH)
+    for w, g in zip(want, scalar, strict=True):
+        assert _close(w, float(g)), (which, x, u, want, scalar)
 
 
 def test_dynamics_vectorized_over_batches():

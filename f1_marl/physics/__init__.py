@@ -35,7 +35,7 @@ from f1_marl.physics.envelope import (
     lat_force_max,
     split_longitudinal_force,
 )
-from f1_marl.physics.ops import CA, NP, ops_for
+from f1_marl.physics.ops import CA, MATH, NP, ops_for
 from f1_marl.physics.powertrain import (
     battery_power,
     engine_power,
@@ -48,7 +48,7 @@ from f1_marl.physics.powertrain import (
 )
 
 __all__ = [
-    "CA", "NP", "ops_for", "State", "Control", "STATE_NAMES", "CONTROL_NAMES",
+    "CA", "MATH", "NP", "ops_for", "State", "Control", "STATE_NAMES", "CONTROL_NAMES",
     "engine_power", "pu_power", "gearbox_power", "propulsive_power", "mguk_dc_power",
     "mguk_mech_power", "battery_power", "internal_battery_power",
     "aero_power", "rolling_power", "slope_power", "external_power", "wake_factors",

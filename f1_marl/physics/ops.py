@@ -11,6 +11,8 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import Any
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -59,6 +61,30 @@ CA = SimpleNamespace(
     fmin=ca.fmin,
     clamp=_ca_clamp,
     smooth_abs=_ca_smooth_abs,
+)
+
+def _math_smooth_abs(x: float, eps: float) -> float:
+    return math.sqrt(x * x + eps * eps)
+
+
+def _math_clamp(x: float, lo: float, hi: float) -> float:
+    return min(max(x, lo), hi)
+
+
+#: Scalar backend on Python floats (the standard ``math`` module): about ten times
+#: faster than numpy for one car of one environment, where array overhead dominates.
+MATH = SimpleNamespace(
+    name="math",
+    sin=math.sin,
+    cos=math.cos,
+    tan=math.tan,
+    tanh=math.tanh,
+    sqrt=math.sqrt,
+    exp=math.exp,
+    fmax=max,
+    fmin=min,
+    clamp=_math_clamp,
+    smooth_abs=_math_smooth_abs,
 )
 
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM)

@@ -53,3 +53,13 @@ def internal_battery_power(P_k: Any, p: VehicleParams) -> Any:
     """Internal battery power P_i = P_b + a_b P_b^2 [W]; dE_b/dt = -P_i."""
     P_b = battery_power(P_k, p)
     return P_b + p.a_b * P_b * P_b
+
+
+def pu_power_from_gearbox(P_g: Any, p: VehicleParams, ops: Any = NP) -> Any:
+    """Inverse of :func:`gearbox_power` on its physical branch: P_u [W] from P_g [W]."""
+    return 2.0 * P_g / (1.0 + ops.sqrt(1.0 + 4.0 * p.a_g * P_g))
+
+
+def fuel_power_for(P_u: Any, P_k: Any, p: VehicleParams) -> Any:
+    """Fuel power P_f [W] that makes the power-unit power P_u [W] with MGU-K power P_k [W]."""
+    return (P_u - P_k + p.P_e0) / p.eta_e

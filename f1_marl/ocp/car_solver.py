@@ -1,0 +1,140 @@
+"""One car's problem compiled once and solved many times: alone, or as a best response
+to other cars whose node times and lateral offsets are given (NLP parameters)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from f1_marl.ocp.guess import quasi_steady_guess
+from f1_marl.ocp.solution import CarSolution
+from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
+from f1_marl.ocp.transcription import AgentProblem, build_agent_problem, pack_variables
+from f1_marl.scenario import Scenario
+
+#: Fixed trajectories of other cars: name -> (t at the N nodes [s], y at the N nodes [m]).
+OtherTrajectories = Mapping[str, tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class StartPoint:
+    """Where IPOPT starts: scaled variables and, for a warm start, multipliers."""
+
+    w: np.ndarray
+    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
+
+
+class CarSolver:
+    """The NLP of car ``car`` of ``scenario``, with the cars ``others`` as parameters."""
+
+    def __init__(
+        self, scenario: Scenario, car: str, others: Sequence[str] = (),
+        options: SolverOptions | None = None,
+    ) -> None:
+        spec = scenario.car(car)
+        self.scenario = scenario
+        self.car = car
+        self.others = tuple(others)
+        self.options = options or SolverOptions()
+        self.mesh = scenario.mesh()
+        self.problem: AgentProblem = build_agent_problem(
+            self.mesh, spec.params, name=car, others=self.others, wake=scenario.wake,
+            collision=scenario.collision, start=scenario.start,
+        )
+        pr = self.problem
+        self.n_h = int(pr.h.shape[0])
+        self.nlp: CompiledNlp = compile_nlp(
+            pr.w, ca.vertcat(pr.p, pr.q), pr.J, ca.vertcat(pr.h, pr.g), pr.lbw, pr.ubw,
+            np.concatenate([np.zeros(self.n_h), pr.lbg]),
+            np.concatenate([np.zeros(self.n_h), pr.ubg]),
+            self.options, name=f"car_{car}",
+        )
+        outputs = [pr.X, pr.U]
+        outputs += [pr.wake_x, pr.wake_z] if pr.wake_x is not None else []
+        self._trajectory = ca.Function("traj", [pr.w, pr.p, pr.q], outputs)
+
+    @property
+    def build_s(self) -> float:
+        """Time spent building the problem and IPOPT's derivatives [s]."""
+        return self.nlp.build_s
+
+    def param_vector(self, others: OtherTrajectories | None = None) -> np.ndarray:
+        """NLP parameters: this car's (t_init, E_b0, dE_b_target[, v0, y0, phi0]) then the
+        other cars' t and y at the nodes."""
+        spec = self.scenario.car(self.car)
+        own = self.problem.param_values(
+            spec.t_init, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
+        )
+        parts = [own]
+        for name in self.others:
+            if others is None or name not in others:
+                raise ValueError(f"best response of {self.car!r} needs the trajectory of {name!r}")
+            t, y = others[name]
+            n = self.mesh.n
+            t, y = np.asarray(t, float), np.asarray(y, float)
+            if t.shape != (n,) or y.shape != (n,):
+                raise ValueError(f"trajectory of {name!r} must have {n} node values, got "
+                                 f"t {t.shape}, y {y.shape}")
+            parts += [t, y]
+        return np.concatenate(parts)
+
+    def default_start(self) -> StartPoint:
+        """Quasi-steady centerline guess (see :mod:`f1_marl.ocp.guess`)."""
+        spec = self.scenario.car(self.car)
+        X, U, F_acc = quasi_steady_guess(
+            self.mesh.s, self.mesh.curvature, self.mesh.slope, spec.params, t_init=spec.t_init
+        )
+        w = pack_variables(self.problem, X, np.vstack([U, F_acc[None, :]]))
+        return StartPoint(np.clip(w, self.problem.lbw, self.problem.ubw))
+
+    def start_from(self, car: CarSolution, with_multipliers: bool = True) -> StartPoint:
+        """Start point from a car solution on the same mesh (its multipliers too, when it
+        has them for this problem's layout and ``with_multipliers``)."""
+        if car.w is not None and car.w.shape == self.problem.w.shape:
+            w = car.w
+        else:
+            w = pack_variables(self.problem, car.states, np.vstack([car.controls, car.F_acc]))
+        lam_ok = (
+            with_multipliers and car.lam_x is not None and car.lam_g is not None
+            and car.lam_x.shape == (self.nlp.n_var,) and car.lam_g.shape == (self.nlp.n_con,)
+        )
+        return StartPoint(w, car.lam_x if lam_ok else None, car.lam_g if lam_ok else None)
+
+    def solve(
+        self, others: OtherTrajectories | None = None, start: StartPoint | None = None,
+        options: SolverOptions | None = None,
+    ) -> tuple[CarSolution, NlpResult]:
+        """Solve from ``start`` (default: the quasi-steady guess). Returns the car's
+        solution and IPOPT's result; check ``result.success``."""
+        start = start or self.default_start()
+        nlp = self.nlp
+        if options is not None and options != self.options:
+            nlp = compile_nlp(
+                self.problem.w, ca.vertcat(self.problem.p, self.problem.q), self.problem.J,
+                ca.vertcat(self.problem.h, self.problem.g), nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg,
+                options, name=f"car_{self.car}",
+            )
+        params = self.param_vector(others)
+        result = run_nlp(nlp, start.w, params, lam_x0=start.lam_x, lam_g0=start.lam_g)
+        return self.car_solution(result.x, params, result), result
+
+    def car_solution(self, w: np.ndarray, params: np.ndarray,
+                     result: NlpResult | None = None) -> CarSolution:
+        """A :class:`CarSolution` from scaled variables ``w`` and parameters."""
+        n_p = int(self.problem.p.shape[0])
+        out = self._trajectory(w, params[:n_p], params[n_p:])
+        X = np.array(out[0].full())
+        U = np.array(out[1].full())
+        n_int = U.shape[1]
+        c_x = np.array(out[2].full()).ravel() if len(out) > 2 else np.zeros(n_int)
+        c_z = np.array(out[3].full()).ravel() if len(out) > 2 else np.zeros(n_int)
+        return CarSolution(
+            name=self.car, params=self.scenario.car(self.car).params, states=X,
+            controls=U[:5], F_acc=U[5], c_x_int=c_x, c_z_int=c_z, w=np.array(w, float),
+            lam_x=None if result is None else result.lam_x,
+            lam_g=None if result is None else result.lam_g,
+        )
