@@ -268,6 +268,11 @@ def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO, **chan
         scenario = _read_scenario_file(path.resolve())
     if "track" in changes:
         changes["track_name"] = changes.pop("track")
+    if "mesh_n" in changes:
+        n = changes["mesh_n"]
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or (n != 0 and n < 10)):
+            raise ScenarioError(f"mesh_n must be None/0 (default) or an integer >= 10, got {n!r}")
+        changes["mesh_n"] = n or None
     allowed = {f.name for f in dataclasses.fields(Scenario)} - {"_cache", "cars", "source"}
     unknown = sorted(set(changes) - allowed)
     if unknown:

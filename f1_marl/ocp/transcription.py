@@ -35,7 +35,6 @@ from f1_marl.physics import (
     Control,
     State,
     collision_margin,
-    combine_reductions,
     envelope_margins,
     euler_step,
     mguk_dc_power,
@@ -146,25 +145,49 @@ class AgentProblem:
         return np.array(values)
 
 
-def _wake_and_collision(
-    t: ca.SX, y: ca.SX, q: ca.SX, others: dict[str, tuple[slice, slice]], p: VehicleParams
-) -> tuple[list[Any], list[Any], list[ca.SX]]:
-    """Per-node wake reductions (combined over other cars) and collision margins."""
-    n = t.shape[0]
-    c_x, c_z, margins = [], [], []
-    for k in range(n):
-        cx_k, cz_k = [], []
-        for t_sl, y_sl in others.values():
-            t_gap = t[k] - q[t_sl][k]
-            y_gap = y[k] - q[y_sl][k]
-            cx, cz = wake_factors(t_gap, y_gap, p, CA)
-            cx_k.append(cx)
-            cz_k.append(cz)
-        c_x.append(combine_reductions(cx_k))
-        c_z.append(combine_reductions(cz_k))
-    for t_sl, y_sl in others.values():
-        margins.append(collision_margin(t - q[t_sl], y - q[y_sl], p))
-    return c_x, c_z, margins
+def interval_function(params: VehicleParams) -> ca.Function:
+    """One interval's constraints as a CasADi function (built once, mapped over the lap).
+
+    Inputs: x (7), u (6: the five controls and F_acc), x_next (7), ds [m], gamma [1/m],
+    theta [rad], c_x, c_z [-]. Outputs: the Euler defect (7, scaled by STATE_SCALE) and
+    the five interval inequalities (scaled): P_kdc, P_K2ES - P_kdc, F_dec, and the two
+    friction ellipses.
+    """
+    x = ca.SX.sym("x", 7)
+    u = ca.SX.sym("u", 6)
+    x_next = ca.SX.sym("x_next", 7)
+    ds, gamma, theta, c_x, c_z = (ca.SX.sym(k) for k in ("ds", "gamma", "theta", "c_x", "c_z"))
+    xs = State(*ca.vertsplit(x))
+    P_f, P_k, P_brk, P_K2ES, a_lat, F_acc = ca.vertsplit(u)
+    step = euler_step(xs, Control(P_f, P_k, P_brk, P_K2ES, a_lat), ds, gamma, theta, c_x,
+                      params, CA)
+    defect = (x_next - ca.vertcat(*step)) / STATE_SCALE
+    P_kdc = mguk_dc_power(P_k, params)
+    F_dec = propulsive_power(P_f, P_k, P_brk, params) / xs.v - F_acc
+    e_acc, e_dec = envelope_margins(xs.v, a_lat, F_acc, F_dec, c_z, params)
+    ineq = ca.vertcat(P_kdc / POWER_SCALE, (P_K2ES - P_kdc) / POWER_SCALE,
+                      F_dec / FORCE_SCALE, e_acc, e_dec)
+    return ca.Function("interval", [x, u, x_next, ds, gamma, theta, c_x, c_z],
+                       [defect, ineq])
+
+
+def pair_function(params: VehicleParams) -> ca.Function:
+    """Wake felt from, and collision margin to, one other car at one node.
+
+    Inputs: t, y (this car), t_o, y_o (the other car). Outputs: C_x_int, C_z_int,
+    collision margin (>= 0 clear).
+    """
+    t, y, t_o, y_o = (ca.SX.sym(k) for k in ("t", "y", "t_o", "y_o"))
+    c_x, c_z = wake_factors(t - t_o, y - y_o, params, CA)
+    margin = collision_margin(t - t_o, y - y_o, params)
+    return ca.Function("pair", [t, y, t_o, y_o], [c_x, c_z, margin])
+
+
+def _free_nodes(key: str, n: int, start: str) -> np.ndarray:
+    """Nodes at which a state is a variable (the rest are parameters or shared)."""
+    if key in _FLYING_FREE_START and start == "flying":
+        return np.arange(0, n - 1)  # node N-1 is node 0 (periodic lap)
+    return np.arange(1, n)  # node 0 is fixed by the start
 
 
 def build_agent_problem(
@@ -180,12 +203,9 @@ def build_agent_problem(
     """Transcribe one car's OCP on ``mesh`` (the other cars ``others`` as symbols)."""
     if start not in ("flying", "fixed"):
         raise ValueError(f"start must be 'flying' or 'fixed', got {start!r}")
-    n = int(mesh.s.size)
-    ds = np.asarray(mesh.ds, dtype=float)
-    gamma = np.asarray(mesh.curvature, dtype=float)
-    theta = np.asarray(mesh.slope, dtype=float)
-    y_min, y_max = mesh.y_bounds(params.w_car)
     pr = params
+    n = int(mesh.s.size)
+    y_min, y_max = mesh.y_bounds(pr.w_car)
 
     par_names = PARAM_NAMES + (FIXED_START_PARAMS if start == "fixed" else ())
     p_sym = ca.SX.sym(f"p_{name}", len(par_names))
@@ -193,136 +213,111 @@ def build_agent_problem(
 
     q_parts, other_slices, offset = [], {}, 0
     for other in others:
-        q_parts.append(ca.SX.sym(f"t_{other}_for_{name}", n))
-        q_parts.append(ca.SX.sym(f"y_{other}_for_{name}", n))
+        q_parts += [ca.SX.sym(f"t_{other}_for_{name}", n), ca.SX.sym(f"y_{other}_for_{name}", n)]
         other_slices[other] = (slice(offset, offset + n), slice(offset + n, offset + 2 * n))
         offset += 2 * n
     q = ca.vertcat(*q_parts) if q_parts else ca.SX(0, 1)
 
     inf = np.inf
-    state_bounds = {
-        "v": (pr.v_min, inf), "E_f": (-inf, inf), "E_b": (0.0, pr.E_b_max), "t": (-inf, inf),
-        "E_K2ES": (-inf, inf), "y": None, "phi": (-pr.phi_max, pr.phi_max),
+    ones = np.ones(n)
+    node_bounds = {  # (lower, upper) at every node
+        "v": (pr.v_min * ones, inf * ones), "E_f": (-inf * ones, inf * ones),
+        "E_b": (0.0 * ones, pr.E_b_max * ones), "t": (-inf * ones, inf * ones),
+        "E_K2ES": (-inf * ones, inf * ones), "y": (y_min, y_max),
+        "phi": (-pr.phi_max * ones, pr.phi_max * ones),
     }
+    node_bounds["E_f"][1][-1] = pr.E_f_max  # monotone budgets: bound the finish only
+    node_bounds["E_K2ES"][1][-1] = pr.E_K2ES_max
+    start_values = {"E_f": 0.0, "E_b": par["E_b0"], "t": par["t_init"], "E_K2ES": 0.0}
+    if start == "fixed":
+        start_values.update(v=par["v0"], y=par["y0"], phi=par["phi0"])
+
+    w_parts, lbw, ubw, where = [], [], [], []
+    rows = []
+    for i, key in enumerate(STATE_NAMES):
+        nodes = _free_nodes(key, n, start)
+        sym = ca.SX.sym(f"{key}_{name}", nodes.size)
+        w_parts.append(sym)
+        lo, hi = node_bounds[key]
+        lbw.append(lo[nodes] / STATE_SCALE[i])
+        ubw.append(hi[nodes] / STATE_SCALE[i])
+        where += [(True, i, k, STATE_SCALE[i]) for k in nodes]
+        values = sym.T * STATE_SCALE[i]
+        if nodes[0] == 0:  # periodic: the finish shares the start variable
+            rows.append(ca.horzcat(values, values[0]))
+        else:
+            rows.append(ca.horzcat(start_values[key], values))
     control_bounds = {
         "P_f": (0.0, pr.P_f_max), "P_k": (-pr.P_k_abs_max, pr.P_k_abs_max),
         "P_brk": (0.0, pr.P_brk_max), "P_K2ES": (pr.P_kdc_min, 0.0),
         "a_lat": (pr.a_lat_min, pr.a_lat_max), "F_acc": (0.0, inf),
     }
-
-    w_parts: list[ca.SX] = []
-    lbw: list[float] = []
-    ubw: list[float] = []
-    where: list[tuple[bool, int, int, float]] = []
-
-    def new_var(label: str, scale: float, lo: float, hi: float, loc: tuple[bool, int, int]):
-        sym = ca.SX.sym(label)
+    u_rows = []
+    for j, key in enumerate(CONTROL_VARS):
+        sym = ca.SX.sym(f"{key}_{name}", n - 1)
         w_parts.append(sym)
-        lbw.append(lo / scale)
-        ubw.append(hi / scale)
-        where.append((*loc, scale))
-        return sym * scale
+        lo, hi = control_bounds[key]
+        lbw.append(np.full(n - 1, lo / CONTROL_SCALE[j]))
+        ubw.append(np.full(n - 1, hi / CONTROL_SCALE[j]))
+        where += [(False, j, k, CONTROL_SCALE[j]) for k in range(n - 1)]
+        u_rows.append(sym.T * CONTROL_SCALE[j])
+    X = ca.vertcat(*rows)
+    U = ca.vertcat(*u_rows)
 
-    def new_state(i: int, k: int, bounds_override: tuple[float, float] | None = None) -> ca.SX:
-        key = STATE_NAMES[i]
-        lo, hi = bounds_override or state_bounds[key] or (y_min[k], y_max[k])
-        return new_var(f"{key}_{name}_{k}", STATE_SCALE[i], lo, hi, (True, i, k))
+    t_nodes, y_nodes = X[3, :], X[5, :]
+    c_x = c_z = ca.DM.zeros(1, n)
+    margins = []
+    if others:
+        pair = pair_function(pr).map(n)
+        keep_x = keep_z = 1.0
+        for t_sl, y_sl in other_slices.values():
+            cx_j, cz_j, margin_j = pair(t_nodes, y_nodes, q[t_sl].T, q[y_sl].T)
+            keep_x, keep_z = keep_x * (1.0 - cx_j), keep_z * (1.0 - cz_j)
+            margins.append(margin_j.T)
+        if wake:
+            c_x, c_z = 1.0 - keep_x, 1.0 - keep_z
 
-    start_values = {"E_f": 0.0, "E_b": par["E_b0"], "t": par["t_init"], "E_K2ES": 0.0}
-    if start == "fixed":
-        start_values.update(v=par["v0"], y=par["y0"], phi=par["phi0"])
-
-    columns: list[list[Any]] = []
-    controls: list[list[Any]] = []
-    for k in range(n):
-        col: list[Any] = []
-        for i, key in enumerate(STATE_NAMES):
-            if k == 0:
-                col.append(start_values[key] if key in start_values else new_state(i, k))
-            elif k == n - 1 and start == "flying" and key in _FLYING_FREE_START:
-                col.append(columns[0][i])
-            elif k == n - 1 and key == "E_f":
-                col.append(new_state(i, k, (-inf, pr.E_f_max)))
-            elif k == n - 1 and key == "E_K2ES":
-                col.append(new_state(i, k, (-inf, pr.E_K2ES_max)))
-            else:
-                col.append(new_state(i, k))
-        columns.append(col)
-        if k < n - 1:
-            controls.append([
-                new_var(f"{key}_{name}_{k}", CONTROL_SCALE[j], *control_bounds[key], (False, j, k))
-                for j, key in enumerate(CONTROL_VARS)
-            ])
-
-    X = ca.horzcat(*[ca.vertcat(*c) for c in columns])
-    U = ca.horzcat(*[ca.vertcat(*c) for c in controls])
-    t_nodes = X[3, :].T
-    y_nodes = X[5, :].T
-
-    if others and wake:
-        c_x, c_z, margins = _wake_and_collision(t_nodes, y_nodes, q, other_slices, pr)
-    else:
-        c_x, c_z = [0.0] * n, [0.0] * n
-        margins = _wake_and_collision(t_nodes, y_nodes, q, other_slices, pr)[2] if others else []
-
-    defects, g_kdc, g_k2es, g_dec, g_ell_acc, g_ell_dec = [], [], [], [], [], []
-    for k in range(n - 1):
-        x = State(*ca.vertsplit(X[:, k]))
-        P_f, P_k, P_brk, P_K2ES, a_lat, F_acc = ca.vertsplit(U[:, k])
-        u = Control(P_f, P_k, P_brk, P_K2ES, a_lat)
-        x_next = euler_step(x, u, ds[k], gamma[k], theta[k], c_x[k], pr, CA)
-        defects.append((X[:, k + 1] - ca.vertcat(*x_next)) / STATE_SCALE)
-        P_kdc = mguk_dc_power(P_k, pr)
-        g_kdc.append(P_kdc / POWER_SCALE)
-        g_k2es.append((P_K2ES - P_kdc) / POWER_SCALE)
-        F_dec = propulsive_power(P_f, P_k, P_brk, pr) / x.v - F_acc
-        g_dec.append(F_dec / FORCE_SCALE)
-        e_acc, e_dec = envelope_margins(x.v, a_lat, F_acc, F_dec, c_z[k], pr)
-        g_ell_acc.append(e_acc)
-        g_ell_dec.append(e_dec)
-
-    h_rows = [ca.vertcat(*defects)]
-    h_blocks = [ConstraintBlock("dynamics", 0, 7 * (n - 1))]
+    interval = interval_function(pr).map(n - 1)
+    defects, ineq = interval(
+        X[:, :-1], U, X[:, 1:], ca.DM(mesh.ds).T, ca.DM(mesh.curvature).T,
+        ca.DM(mesh.slope).T, c_x[:, :-1], c_z[:, :-1],
+    )
 
     g_rows: list[ca.SX] = []
     lbg: list[np.ndarray] = []
     ubg: list[np.ndarray] = []
     g_blocks: list[ConstraintBlock] = []
 
-    def add_g(label: str, rows: Any, lo: float | np.ndarray, hi: float | np.ndarray) -> None:
-        rows = ca.vertcat(*rows) if isinstance(rows, list) else rows
-        m = rows.shape[0]
-        start_row = sum(r.shape[0] for r in g_rows)
-        g_rows.append(rows)
-        lbg.append(np.broadcast_to(lo, (m,)).astype(float))
-        ubg.append(np.broadcast_to(hi, (m,)).astype(float))
-        g_blocks.append(ConstraintBlock(label, start_row, start_row + m))
+    def add_g(label: str, expr: ca.SX, lo: float, hi: float) -> None:
+        first = sum(int(r.shape[0]) for r in g_rows)
+        m = int(expr.shape[0])
+        g_rows.append(expr)
+        lbg.append(np.full(m, lo))
+        ubg.append(np.full(m, hi))
+        g_blocks.append(ConstraintBlock(label, first, first + m))
 
-    add_g("mguk_power", g_kdc, pr.P_kdc_min / POWER_SCALE, pr.P_kdc_max / POWER_SCALE)
-    add_g("k2es_counts_harvest", g_k2es, -inf, 0.0)
-    add_g("force_split", g_dec, -inf, 0.0)
-    add_g("envelope_acc", g_ell_acc, -inf, 0.0)
-    add_g("envelope_dec", g_ell_dec, -inf, 0.0)
-    add_g(
-        "battery_target",
-        [(X[2, n - 1] - par["E_b0"] - par["dE_b_target"]) / ENERGY_SCALE],
-        0.0, inf,
-    )
+    add_g("mguk_power", ineq[0, :].T, pr.P_kdc_min / POWER_SCALE, pr.P_kdc_max / POWER_SCALE)
+    add_g("k2es_counts_harvest", ineq[1, :].T, -inf, 0.0)
+    add_g("force_split", ineq[2, :].T, -inf, 0.0)
+    add_g("envelope_acc", ineq[3, :].T, -inf, 0.0)
+    add_g("envelope_dec", ineq[4, :].T, -inf, 0.0)
+    add_g("battery_target",
+          (X[2, n - 1] - par["E_b0"] - par["dE_b_target"]) / ENERGY_SCALE, 0.0, inf)
     if collision:
         for other, margin in zip(others, margins, strict=True):
             add_g(f"collision_{other}", margin, 0.0, inf)
 
     return AgentProblem(
         name=name, params=pr, mesh=mesh, wake=wake, collision=collision, start=start,
-        w=ca.vertcat(*w_parts), lbw=np.array(lbw), ubw=np.array(ubw),
+        w=ca.vertcat(*w_parts), lbw=np.concatenate(lbw), ubw=np.concatenate(ubw),
         p=p_sym, param_names=par_names, q=q, others=other_slices,
         X=X, U=U, J=X[3, n - 1] - par["t_init"],
-        h=ca.vertcat(*h_rows), g=ca.vertcat(*g_rows),
+        h=ca.vec(defects), g=ca.vertcat(*g_rows),
         lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
-        h_blocks=h_blocks, g_blocks=g_blocks,
+        h_blocks=[ConstraintBlock("dynamics", 0, 7 * (n - 1))], g_blocks=g_blocks,
         w_map=VariableMap(*(np.array(c) for c in zip(*where, strict=True))),
-        wake_x=ca.vertcat(*c_x[: n - 1]) if others and wake else None,
-        wake_z=ca.vertcat(*c_z[: n - 1]) if others and wake else None,
+        wake_x=c_x[:, :-1].T if others and wake else None,
+        wake_z=c_z[:, :-1].T if others and wake else None,
     )
 
 
