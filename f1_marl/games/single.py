@@ -39,12 +39,7 @@ def solve_single(
     scenario = load_scenario(scenario or "default") if not isinstance(scenario, Scenario) else scenario
     car = car or scenario.cars[0].name
     solver = solver or CarSolver(scenario, car, options=options)
-    start = _start(solver, guess, car)
-    if start is not None and start.lam_x is not None:
-        opts = _warm(options or solver.options)
-        car_sol, result = solver.solve(start=start, options=opts)
-    else:
-        car_sol, result = solver.solve(start=start)
+    car_sol, result = solver.solve(start=_start(solver, guess, car))
     solution = Solution(
         kind="single", scenario=scenario.replace(cars=(scenario.car(car),)), s=solver.mesh.s,
         cars={car: car_sol}, converged=result.success, status=result.status,
@@ -74,8 +69,7 @@ def best_response(
     trajectories = _trajectories(fixed, others)
     solver = solver or CarSolver(scenario, car, others=others, options=options)
     start = _start(solver, guess, car, with_multipliers)
-    opts = _warm(options or solver.options) if start is not None and start.lam_x is not None else None
-    car_sol, result = solver.solve(others=trajectories, start=start, options=opts)
+    car_sol, result = solver.solve(others=trajectories, start=start)
     cars = {car: car_sol}
     if isinstance(fixed, Solution):
         cars.update({name: fixed.cars[name] for name in others})
@@ -105,9 +99,3 @@ def _start(solver: CarSolver, guess, car: str, with_multipliers: bool = True) ->
         return None
     car_sol = guess.cars[car] if isinstance(guess, Solution) else guess
     return solver.start_from(car_sol, with_multipliers)
-
-
-def _warm(options: SolverOptions) -> SolverOptions:
-    from dataclasses import replace
-
-    return replace(options, warm_start=True, mu_init=options.mu_init or 1e-6)

@@ -53,9 +53,7 @@ class CarSolver:
             np.concatenate([np.zeros(self.n_h), pr.ubg]),
             self.options, name=f"car_{car}",
         )
-        outputs = [pr.X, pr.U]
-        outputs += [pr.wake_x, pr.wake_z] if pr.wake_x is not None else []
-        self._trajectory = ca.Function("traj", [pr.w, pr.p, pr.q], outputs)
+        self._variants: dict[str, CompiledNlp] = {repr(self.options): self.nlp}
 
     @property
     def build_s(self) -> float:
@@ -94,7 +92,7 @@ class CarSolver:
     def start_from(self, car: CarSolution, with_multipliers: bool = True) -> StartPoint:
         """Start point from a car solution on the same mesh (its multipliers too, when it
         has them for this problem's layout and ``with_multipliers``)."""
-        if car.w is not None and car.w.shape == self.problem.w.shape:
+        if car.w is not None and car.w.shape == (self.problem.w.shape[0],):
             w = car.w
         else:
             w = pack_variables(self.problem, car.states, np.vstack([car.controls, car.F_acc]))
@@ -108,33 +106,67 @@ class CarSolver:
         self, others: OtherTrajectories | None = None, start: StartPoint | None = None,
         options: SolverOptions | None = None,
     ) -> tuple[CarSolution, NlpResult]:
-        """Solve from ``start`` (default: the quasi-steady guess). Returns the car's
+        """Solve from ``start`` (default: the quasi-steady guess). A start with
+        multipliers runs IPOPT's warm start (see :func:`warm_options`). Returns the car's
         solution and IPOPT's result; check ``result.success``."""
         start = start or self.default_start()
-        nlp = self.nlp
-        if options is not None and options != self.options:
-            nlp = compile_nlp(
-                self.problem.w, ca.vertcat(self.problem.p, self.problem.q), self.problem.J,
-                ca.vertcat(self.problem.h, self.problem.g), nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg,
-                options, name=f"car_{self.car}",
-            )
+        if options is None and start.lam_x is not None:
+            options = warm_options(self.options)
+        nlp = self._compiled(options or self.options)
         params = self.param_vector(others)
         result = run_nlp(nlp, start.w, params, lam_x0=start.lam_x, lam_g0=start.lam_g)
         return self.car_solution(result.x, params, result), result
+
+    def _compiled(self, options: SolverOptions) -> CompiledNlp:
+        """The NLP compiled with ``options`` (IPOPT options are fixed at build time, so
+        each distinct set is built once and kept)."""
+        key = repr(options)
+        if key not in self._variants:
+            pr = self.problem
+            self._variants[key] = compile_nlp(
+                pr.w, ca.vertcat(pr.p, pr.q), pr.J, ca.vertcat(pr.h, pr.g), self.nlp.lbx,
+                self.nlp.ubx, self.nlp.lbg, self.nlp.ubg, options, name=f"car_{self.car}",
+            )
+        return self._variants[key]
 
     def car_solution(self, w: np.ndarray, params: np.ndarray,
                      result: NlpResult | None = None) -> CarSolution:
         """A :class:`CarSolution` from scaled variables ``w`` and parameters."""
         n_p = int(self.problem.p.shape[0])
-        out = self._trajectory(w, params[:n_p], params[n_p:])
-        X = np.array(out[0].full())
-        U = np.array(out[1].full())
-        n_int = U.shape[1]
-        c_x = np.array(out[2].full()).ravel() if len(out) > 2 else np.zeros(n_int)
-        c_z = np.array(out[3].full()).ravel() if len(out) > 2 else np.zeros(n_int)
-        return CarSolution(
-            name=self.car, params=self.scenario.car(self.car).params, states=X,
-            controls=U[:5], F_acc=U[5], c_x_int=c_x, c_z_int=c_z, w=np.array(w, float),
+        return make_car_solution(
+            self.problem, w, params[:n_p], params[n_p:],
             lam_x=None if result is None else result.lam_x,
             lam_g=None if result is None else result.lam_g,
         )
+
+
+def make_car_solution(
+    problem: AgentProblem, w: np.ndarray, p: np.ndarray, q: np.ndarray,
+    lam_x: np.ndarray | None = None, lam_g: np.ndarray | None = None,
+) -> CarSolution:
+    """A :class:`CarSolution` of ``problem`` at scaled variables ``w``, parameters ``p``
+    and other cars' node values ``q`` (multipliers in the single-car NLP layout)."""
+    cache = problem.functions()
+    if "trajectory" not in cache:
+        outputs = [problem.X, problem.U]
+        if problem.wake_x is not None:
+            outputs += [problem.wake_x, problem.wake_z]
+        cache["trajectory"] = ca.Function("trajectory", [problem.w, problem.p, problem.q], outputs)
+    out = cache["trajectory"](w, p, q)
+    X = np.array(out[0].full())
+    U = np.array(out[1].full())
+    zeros = np.zeros(U.shape[1])
+    return CarSolution(
+        name=problem.name, params=problem.params, states=X, controls=U[:5], F_acc=U[5],
+        c_x_int=np.array(out[2].full()).ravel() if len(out) > 2 else zeros,
+        c_z_int=np.array(out[3].full()).ravel() if len(out) > 2 else zeros,
+        w=np.array(w, float), lam_x=lam_x, lam_g=lam_g,
+    )
+
+
+def warm_options(options: SolverOptions, mu_init: float = 1e-6) -> SolverOptions:
+    """``options`` with IPOPT's primal-dual warm start on and a small initial barrier
+    parameter (a start with good multipliers is already nearly complementary)."""
+    from dataclasses import replace
+
+    return replace(options, warm_start=True, mu_init=options.mu_init or mu_init)

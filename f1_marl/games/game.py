@@ -1,0 +1,240 @@
+"""The one NLP behind every KKT game: cars whose problems are stacked either as primal
+constraints (leaders) or as KKT conditions (followers), cost = sum of lap times.
+
+* Nash (paper problem 5): every car a follower (its KKT block), no leader.
+* Stackelberg (problem 3): one leader (its own constraints), the others followers.
+* Single leader, several followers (appendix A): one leader, n followers, each
+  follower's KKT block taken with every other car held constant.
+
+The games differ only in which blocks are stacked: that is the paper's point, and the
+reason this module is the only place where an outer NLP is assembled.
+
+Outer variables: every car's scaled variables ``w``, then each follower's multipliers
+(``lam`` free, ``mu >= 0``). Outer parameters: every car's own parameters, then the
+Scholtes relaxation ``eps`` and the leader's lap-time bound (refined Stackelberg,
+``inf`` when unused). The other cars' symbols ``q`` in each problem are replaced by
+their node times and offsets, after the KKT gradients are taken (so those gradients
+hold the other cars constant, as the KKT conditions require).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from f1_marl.ocp.car_solver import make_car_solution
+from f1_marl.ocp.kkt import KKTBlock, kkt_block
+from f1_marl.ocp.solution import CarSolution
+from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
+from f1_marl.ocp.transcription import AgentProblem, build_agent_problem
+from f1_marl.scenario import Scenario
+
+
+@dataclass
+class Segment:
+    """A named slice of the outer variable or constraint vector."""
+
+    name: str
+    start: int
+    stop: int
+
+    @property
+    def slice(self) -> slice:
+        """The slice itself."""
+        return slice(self.start, self.stop)
+
+
+@dataclass
+class Layout:
+    """Where every block lives in the outer vectors."""
+
+    variables: dict[str, Segment] = field(default_factory=dict)
+    constraints: dict[str, Segment] = field(default_factory=dict)
+
+    def add(self, table: dict[str, Segment], name: str, size: int) -> Segment:
+        last = max((seg.stop for seg in table.values()), default=0)
+        seg = Segment(name, last, last + size)
+        table[name] = seg
+        return seg
+
+
+class GameNLP:
+    """Outer NLP of a game on ``scenario``: ``leaders`` primal, ``followers`` as KKT."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        leaders: Sequence[str] = (),
+        followers: Sequence[str] | None = None,
+        *,
+        leader_bound: bool = False,
+        options: SolverOptions | None = None,
+    ) -> None:
+        t0 = time.perf_counter()
+        names = scenario.car_names
+        leaders = tuple(leaders)
+        followers = tuple(n for n in names if n not in leaders) if followers is None else tuple(followers)
+        if sorted(leaders + followers) != sorted(names) or len(set(leaders + followers)) != len(names):
+            raise ValueError(f"leaders {leaders} and followers {followers} must partition the "
+                             f"cars {names}")
+        if not followers:
+            raise ValueError("a game needs at least one follower (a KKT block)")
+        if leader_bound and len(leaders) != 1:
+            raise ValueError("a leader lap-time bound needs exactly one leader")
+        self.scenario = scenario
+        self.names = names
+        self.leaders = leaders
+        self.followers = followers
+        self.options = options or SolverOptions()
+        mesh = scenario.mesh()
+        self.problems: dict[str, AgentProblem] = {
+            n: build_agent_problem(
+                mesh, scenario.car(n).params, name=n, others=[o for o in names if o != n],
+                wake=scenario.wake, collision=scenario.collision, start=scenario.start,
+            )
+            for n in names
+        }
+        self.blocks: dict[str, KKTBlock] = {n: kkt_block(self.problems[n]) for n in followers}
+        self.eps = ca.SX.sym("eps")
+        self.bound = ca.SX.sym("J_leader_max")
+
+        layout = Layout()
+        z_parts, lbz, ubz = [], [], []
+        for n in names:
+            pr = self.problems[n]
+            layout.add(layout.variables, f"w_{n}", int(pr.w.shape[0]))
+            z_parts.append(pr.w)
+            lbz.append(pr.lbw)
+            ubz.append(pr.ubw)
+        for n in followers:
+            b = self.blocks[n]
+            layout.add(layout.variables, f"lam_{n}", int(b.lam.shape[0]))
+            layout.add(layout.variables, f"mu_{n}", int(b.mu.shape[0]))
+            z_parts += [b.lam, b.mu]
+            lbz += [np.full(b.lam.shape[0], -np.inf), np.zeros(b.mu.shape[0])]
+            ubz += [np.full(b.lam.shape[0], np.inf), np.full(b.mu.shape[0], np.inf)]
+
+        g_parts, lbg, ubg = [], [], []
+
+        def add(name: str, expr: ca.SX, lo: np.ndarray | float, hi: np.ndarray | float) -> None:
+            m = int(expr.shape[0])
+            layout.add(layout.constraints, name, m)
+            g_parts.append(expr)
+            lbg.append(np.broadcast_to(lo, (m,)).astype(float))
+            ubg.append(np.broadcast_to(hi, (m,)).astype(float))
+
+        for n in names:
+            pr = self.problems[n]
+            add(f"h_{n}", pr.h, 0.0, 0.0)
+            add(f"g_{n}", pr.g, pr.lbg, pr.ubg)
+        for n in followers:
+            b = self.blocks[n]
+            add(f"stationarity_{n}", b.stationarity, 0.0, 0.0)
+            # Scholtes: mu_j c_j >= -eps (mu >= 0 and c <= 0 make mu_j c_j <= 0 already)
+            add(f"complementarity_{n}", b.mu * b.c + self.eps, 0.0, np.inf)
+        objective = sum(self.problems[n].J for n in names)
+        if leader_bound:
+            add("leader_bound", self.problems[leaders[0]].J - self.bound, -np.inf, 0.0)
+
+        # The other cars' symbols become their node expressions (after the gradients).
+        q_syms, q_values = [], []
+        for n in names:
+            pr = self.problems[n]
+            for other, (t_sl, y_sl) in pr.others.items():
+                q_syms += [pr.q[t_sl], pr.q[y_sl]]
+                q_values += [self.problems[other].t_nodes, self.problems[other].y_nodes]
+        q_all, q_expr = ca.vertcat(*q_syms), ca.vertcat(*q_values)
+        g_all = ca.substitute(ca.vertcat(*g_parts), q_all, q_expr)
+        objective = ca.substitute(objective, q_all, q_expr)
+        self._q_all, self._q_expr = q_all, q_expr
+
+        self.z = ca.vertcat(*z_parts)
+        self.p = ca.vertcat(*(self.problems[n].p for n in names), self.eps, self.bound)
+        self.layout = layout
+        self.transcription_s = time.perf_counter() - t0
+        self.nlp: CompiledNlp = compile_nlp(
+            self.z, self.p, objective, g_all, np.concatenate(lbz), np.concatenate(ubz),
+            np.concatenate(lbg), np.concatenate(ubg), self.options, name="game",
+        )
+        self._node_values = ca.Function("nodes", [self.z, self.p], [q_expr])
+
+    @property
+    def build_s(self) -> float:
+        """Transcription, KKT and IPOPT derivative build time [s]."""
+        return self.transcription_s + self.nlp.build_s
+
+    def param_vector(self, eps: float, leader_bound: float = np.inf) -> np.ndarray:
+        """Outer parameters: each car's own (from the scenario), eps, the leader bound [s]."""
+        parts = []
+        for n in self.names:
+            spec = self.scenario.car(n)
+            parts.append(self.problems[n].param_values(
+                spec.t_init, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init))
+        return np.concatenate(parts + [[eps, leader_bound]])
+
+    def pack(self, cars: dict[str, CarSolution], *, with_multipliers: bool = True) -> np.ndarray:
+        """Outer start point from car solutions in the best-response layout (multipliers
+        of followers mapped into lam, mu; zeros where a car has none)."""
+        from f1_marl.ocp.transcription import pack_variables
+
+        z = np.zeros(self.nlp.n_var)
+        var = self.layout.variables
+        for n in self.names:
+            car = cars[n]
+            pr = self.problems[n]
+            if car.w is not None and car.w.shape == (pr.w.shape[0],):
+                w = car.w
+            else:
+                w = pack_variables(pr, car.states, np.vstack([car.controls, car.F_acc]))
+            z[var[f"w_{n}"].slice] = np.clip(w, pr.lbw, pr.ubw)
+        for n in self.followers:
+            car, b = cars[n], self.blocks[n]
+            if with_multipliers and car.lam_x is not None and car.lam_g is not None and (
+                car.lam_x.shape == b.problem.w.shape[:1]
+            ):
+                lam, mu = b.multipliers_from_ipopt(car.lam_x, car.lam_g)
+                z[var[f"lam_{n}"].slice] = lam
+                z[var[f"mu_{n}"].slice] = mu
+        return z
+
+    def solve(
+        self, z0: np.ndarray, eps: float, *, leader_bound: float = np.inf,
+        lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None,
+    ) -> NlpResult:
+        """One IPOPT solve of the outer NLP at relaxation ``eps``."""
+        return run_nlp(self.nlp, z0, self.param_vector(eps, leader_bound),
+                       lam_x0=lam_x0, lam_g0=lam_g0)
+
+    def cars(self, z: np.ndarray, eps: float = 0.0) -> dict[str, CarSolution]:
+        """Every car's solution at outer point z (followers carry their multipliers in
+        the best-response layout, for warm starts and verification)."""
+        p_all = self.param_vector(eps)
+        q_all = np.array(self._node_values(z, p_all).full()).ravel()
+        out, offset, p_offset = {}, 0, 0
+        var = self.layout.variables
+        for n in self.names:
+            pr = self.problems[n]
+            n_p, n_q = int(pr.p.shape[0]), int(pr.q.shape[0])
+            p_n = p_all[p_offset: p_offset + n_p]
+            q_n = q_all[offset: offset + n_q]
+            lam_x = lam_g = None
+            if n in self.blocks:
+                lam_x, lam_g = self.blocks[n].multipliers_to_ipopt(
+                    z[var[f"lam_{n}"].slice], z[var[f"mu_{n}"].slice])
+            out[n] = make_car_solution(pr, z[var[f"w_{n}"].slice], p_n, q_n, lam_x, lam_g)
+            offset += n_q
+            p_offset += n_p
+        return out
+
+    def residuals(self, result: NlpResult) -> dict[str, float]:
+        """Max violation of each constraint block at a result (for reports)."""
+        out = {}
+        for name, seg in self.layout.constraints.items():
+            g = result.g[seg.slice]
+            lo, hi = self.nlp.lbg[seg.slice], self.nlp.ubg[seg.slice]
+            out[name] = float(np.max(np.maximum(lo - g, 0) + np.maximum(g - hi, 0), initial=0.0))
+        return out

@@ -1,0 +1,165 @@
+"""Nash equilibria by the KKT reformulation (paper problem 5), with the solving strategy
+that makes it converge on a full lap, and verification of every result.
+
+Strategy (measured in docs/games.md):
+
+1. start point: iterated best response from the solo laps (a few sweeps, every response
+   from several starts), so each car's strategy is a best response to the others and
+   carries its IPOPT multipliers, mapped into the KKT variables;
+2. the stacked-KKT NLP (one build per scenario structure) solved with IPOPT's
+   warm start at a small Scholtes relaxation: the start nearly satisfies
+   complementarity already, and a large eps lets the summed objective drift to
+   cooperative, non-equilibrium points (the car ahead gives up time for the car behind);
+   each stage of ``eps_schedule`` is warm-started from the previous one;
+3. verification (:mod:`f1_marl.games.verify`); a car whose best response beats its
+   equilibrium lap by more than ``exploit_tol`` has that response put into the start
+   point, and the KKT solve is repeated (``repairs`` times at most).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from f1_marl.games.game import GameNLP
+from f1_marl.games.ibr import iterated_best_response
+from f1_marl.games.response import Progress, ResponseSolvers
+from f1_marl.games.verify import verify_equilibrium
+from f1_marl.ocp.solution import CarSolution, Solution
+from f1_marl.ocp.solver import SolverError, SolverOptions
+from f1_marl.scenario import Scenario
+
+
+@dataclass
+class GameOptions:
+    """Settings of a KKT game solve (times in s)."""
+
+    eps_schedule: Sequence[float] = (1e-6,)  # Scholtes relaxation per stage
+    start_sweeps: int = 2  # IBR sweeps for the start point ...
+    start_starts: Sequence[str] = ("multipliers",)  # ... each response from these starts
+    verify: bool = True  # compute every car's exploitability ...
+    verify_starts: Sequence[str] = ("multipliers", "primal", "solo")  # ... from these
+    restarts: int = 1  # extra primal restarts in every verification response
+    exploit_tol: float = 1e-3  # repair the start when a car can gain more than this
+    repairs: int = 2  # at most this many repaired re-solves
+    game_solver: SolverOptions = field(default_factory=lambda: SolverOptions(
+        warm_start=True, mu_init=1e-6, max_iter=1000))
+    car_solver: SolverOptions = field(default_factory=SolverOptions)
+
+
+def run_stages(
+    game: GameNLP,
+    start: dict[str, CarSolution],
+    eps_schedule: Sequence[float],
+    *,
+    leader_bound: float = np.inf,
+    progress: Progress | None = None,
+) -> tuple[dict[str, CarSolution], list[dict], object]:
+    """Solve the game NLP stage by stage from ``start``. Returns the cars at the last
+    stage, one stats row per stage, and the last IPOPT result."""
+    z = game.pack(start)
+    lam_x = lam_g = None
+    stages, result = [], None
+    for eps in eps_schedule:
+        result = game.solve(z, eps, leader_bound=leader_bound, lam_x0=lam_x, lam_g0=lam_g)
+        cars = game.cars(result.x, eps)
+        row = {"eps": eps, "status": result.status, "iterations": result.iterations,
+               "solve_s": result.solve_s, "lap_time_s": {n: c.lap_time for n, c in cars.items()},
+               "max_residual": max(game.residuals(result).values())}
+        stages.append(row)
+        if progress:
+            laps = ", ".join(f"{n} {t:.4f}" for n, t in row["lap_time_s"].items())
+            progress(f"KKT stage eps={eps:g}: {result.status}, {result.iterations} it, "
+                     f"{result.solve_s:.1f} s; laps {laps}")
+        if not result.success:
+            break
+        z, lam_x, lam_g = result.x, result.lam_x, result.lam_g
+    return game.cars(result.x, eps_schedule[-1]), stages, result
+
+
+def solve_nash(
+    scenario: Scenario,
+    *,
+    options: GameOptions | None = None,
+    start: dict[str, CarSolution] | None = None,
+    solvers: ResponseSolvers | None = None,
+    game: GameNLP | None = None,
+    progress: Progress | None = None,
+    raise_on_failure: bool = True,
+) -> Solution:
+    """Nash equilibrium of all the scenario's cars (n >= 2) by stacked KKT conditions.
+
+    Returns a Solution of kind ``nash`` whose ``meta`` holds the start point's IBR
+    history, per-stage statistics and (with ``options.verify``) each car's
+    exploitability. Raises :class:`~f1_marl.ocp.solver.SolverError` with IPOPT's status
+    and the last iterate (``error.solution``) if the final stage does not converge.
+    """
+    options = options or GameOptions()
+    if len(scenario.cars) < 2:
+        raise ValueError("a Nash game needs at least two cars")
+    t0 = time.perf_counter()
+    solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress)
+    meta: dict = {}
+    if start is None:
+        ibr = iterated_best_response(scenario, max_sweeps=options.start_sweeps,
+                                     solvers=solvers, starts=options.start_starts, restarts=0)
+        start = ibr.cars
+        meta["start"] = {"ibr_status": ibr.status, "history": ibr.meta["history"]}
+    start_s = time.perf_counter() - t0
+    if game is None:
+        game = GameNLP(scenario, leaders=(), options=options.game_solver)
+    attempts = []
+    for attempt in range(options.repairs + 1):
+        cars, stages, result = run_stages(game, start, options.eps_schedule, progress=progress)
+        solution = _solution("nash", scenario, game, cars, result, stages, meta)
+        attempts.append({"stages": stages})
+        if not result.success or not options.verify:
+            break
+        report, responses = verify_equilibrium(solution, solvers=solvers,
+                                               starts=options.verify_starts,
+                                               restarts=options.restarts)
+        attempts[-1]["exploitability_s"] = solution.meta["exploitability_s"]
+        if progress:
+            progress("exploitability: " + ", ".join(
+                f"{c} {r['exploitability_s'] * 1e3:.3f} ms" if r["exploitability_s"] is not None
+                else f"{c} n/a" for c, r in report.items()))
+        bad = [c for c, r in report.items()
+               if r["exploitability_s"] is not None and r["exploitability_s"] > options.exploit_tol]
+        if not bad or attempt == options.repairs:
+            break
+        start = {**cars, **{c: responses[c] for c in bad}}
+        if progress:
+            progress(f"repair {attempt + 1}: restarting the KKT solve with the best "
+                     f"responses of {bad}")
+    solution.meta["attempts"] = attempts
+    solution.stats.update(
+        build_s=game.build_s + solvers.build_s, start_s=start_s,
+        total_s=time.perf_counter() - t0,
+        iterations=sum(s["iterations"] for a in attempts for s in a["stages"]),
+        solve_s=sum(s["solve_s"] for a in attempts for s in a["stages"]),
+    )
+    if raise_on_failure and not result.success:
+        raise SolverError(f"Nash game: IPOPT did not converge (status {result.status}); the "
+                          "last iterate is kept in error.solution", result.status, result,
+                          solution)
+    return solution
+
+
+def _solution(kind: str, scenario: Scenario, game: GameNLP, cars: dict, result, stages: list,
+              meta: dict) -> Solution:
+    return Solution(
+        kind=kind, scenario=scenario, s=scenario.mesh().s, cars=cars,
+        converged=bool(result.success), status=result.status,
+        stats={"status": result.status, "n_var": game.nlp.n_var, "n_con": game.nlp.n_con,
+               "ipopt": result.stats},
+        meta={**meta, "stages": stages, "leaders": list(game.leaders),
+              "followers": list(game.followers)},
+    )
+
+
+def with_schedule(options: GameOptions, *eps: float) -> GameOptions:
+    """Copy of ``options`` with another eps schedule."""
+    return replace(options, eps_schedule=tuple(eps))

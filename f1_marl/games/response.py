@@ -1,0 +1,138 @@
+"""Best responses from several starts, with compiled solvers shared across a run.
+
+A car's best response to fixed other cars is a nonconvex NLP: which side to pass on,
+whether to sit in the wake through a corner, are separate local optima, often tens to
+hundreds of milliseconds apart (see docs/games.md). IPOPT finds the one whose basin it
+starts in, so every best response here is the best converged solve over several
+starts:
+
+* ``multipliers``: the car's current strategy with its multipliers (IPOPT warm start;
+  the primal start when the strategy has no multipliers of this problem's layout);
+* ``primal``: the same primal point with fresh multipliers (IPOPT's barrier start
+  perturbs the point enough to leave a shallow basin);
+* ``solo``: the car's solo lap;
+
+then, optionally, restarts: a primal-only re-solve from the best result so far, kept
+while it improves by more than ``tol``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from f1_marl.ocp.car_solver import CarSolver, StartPoint
+from f1_marl.ocp.solution import CarSolution
+from f1_marl.ocp.solver import NlpResult, SolverError, SolverOptions
+from f1_marl.scenario import Scenario
+
+Progress = Callable[[str], None]
+START_KINDS = ("multipliers", "primal", "solo")
+
+
+@dataclass
+class Attempt:
+    """One best-response solve: where it started and what it reached."""
+
+    start: str
+    lap_s: float
+    status: str
+    iterations: int
+    converged: bool
+
+    def as_dict(self) -> dict:
+        """Plain-data form for reports."""
+        return dict(start=self.start, lap_s=self.lap_s, status=self.status,
+                    iterations=self.iterations, converged=self.converged)
+
+
+@dataclass
+class ResponseSolvers:
+    """Compiled single-car solvers of a scenario (built on first use) and the cars'
+    solo laps (solved on first use)."""
+
+    scenario: Scenario
+    options: SolverOptions = field(default_factory=SolverOptions)
+    progress: Progress | None = None
+    _response: dict[str, CarSolver] = field(default_factory=dict)
+    _solo_solver: dict[str, CarSolver] = field(default_factory=dict)
+    _solo: dict[str, CarSolution] = field(default_factory=dict)
+
+    def solver(self, car: str) -> CarSolver:
+        """The best-response solver of ``car`` (every other car fixed)."""
+        if car not in self._response:
+            others = [c for c in self.scenario.car_names if c != car]
+            self._response[car] = CarSolver(self.scenario, car, others, self.options)
+        return self._response[car]
+
+    def solo(self, car: str) -> CarSolution:
+        """The solo lap of ``car`` (raises SolverError if it does not converge)."""
+        if car not in self._solo:
+            if car not in self._solo_solver:
+                self._solo_solver[car] = CarSolver(self.scenario, car, (), self.options)
+            sol, res = self._solo_solver[car].solve()
+            self._say(f"solo lap {car}: {sol.lap_time:.4f} s ({res.iterations} it, {res.status})")
+            if not res.success:
+                raise SolverError(f"solo lap of {car!r} did not converge ({res.status})",
+                                  res.status, res)
+            self._solo[car] = sol
+        return self._solo[car]
+
+    @property
+    def build_s(self) -> float:
+        """Total build time of the solvers built so far [s]."""
+        return sum(s.build_s for s in [*self._response.values(), *self._solo_solver.values()])
+
+    def respond(
+        self,
+        car: str,
+        current: dict[str, CarSolution],
+        *,
+        starts: Sequence[str] = ("multipliers", "primal"),
+        restarts: int = 0,
+        tol: float = 1e-4,
+    ) -> tuple[CarSolution | None, NlpResult | None, list[Attempt]]:
+        """Best response of ``car`` to the other cars of ``current`` (fixed), the best
+        converged solve over ``starts`` and ``restarts`` (see module docstring).
+        Returns (best solution or None, its result, every attempt)."""
+        unknown = set(starts) - set(START_KINDS)
+        if unknown:
+            raise ValueError(f"unknown start(s) {sorted(unknown)}; known: {START_KINDS}")
+        solver = self.solver(car)
+        others = {n: (c.state("t"), c.state("y")) for n, c in current.items() if n != car}
+        best: tuple[CarSolution, NlpResult] | None = None
+        attempts: list[Attempt] = []
+
+        def run(label: str, point: StartPoint) -> None:
+            nonlocal best
+            sol, res = solver.solve(others=others, start=point)
+            attempts.append(Attempt(label, sol.lap_time, res.status, res.iterations, res.success))
+            self._say(f"  best response {car} from {label}: {sol.lap_time:.4f} s "
+                      f"({res.iterations} it, {res.status})")
+            if res.success and (best is None or sol.lap_time < best[0].lap_time):
+                best = (sol, res)
+
+        for kind in starts:
+            point = solver.start_from(
+                self.solo(car) if kind == "solo" else current[car],
+                with_multipliers=kind == "multipliers",
+            )
+            if kind == "multipliers" and point.lam_x is None:
+                if "primal" in starts:
+                    continue  # no multipliers of this layout: the primal start covers it
+                kind = "primal"
+            run(kind, point)
+        for i in range(restarts):
+            if best is None:
+                break
+            before = best[0].lap_time
+            run(f"restart {i + 1}", StartPoint(best[0].w))
+            if before - best[0].lap_time <= tol:
+                break
+        if best is None:
+            return None, None, attempts
+        return best[0], best[1], attempts
+
+    def _say(self, text: str) -> None:
+        if self.progress:
+            self.progress(text)

@@ -1,0 +1,51 @@
+"""Verification of a claimed equilibrium: every car's exploitability.
+
+Fix every other car on its equilibrium trajectory and solve the car's own problem (its
+best response) from several starts: the equilibrium with its multipliers, the
+equilibrium primal only, and the car's solo lap (see :mod:`f1_marl.games.response`).
+The best lap-time improvement found is the car's *exploitability* (0 for an exact
+equilibrium). A KKT point is only a local equilibrium, and the multiplier warm start
+alone only confirms local stationarity, so the other starts matter (spec section 7).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from f1_marl.games.response import START_KINDS, ResponseSolvers
+from f1_marl.ocp.solution import CarSolution, Solution
+
+
+def verify_equilibrium(
+    solution: Solution,
+    *,
+    starts: Sequence[str] = START_KINDS,
+    restarts: int = 1,
+    cars: Sequence[str] | None = None,
+    solvers: ResponseSolvers | None = None,
+) -> tuple[dict[str, dict], dict[str, CarSolution]]:
+    """Best responses of each car (default: all) to the others' equilibrium trajectories.
+
+    Returns (report, best responses). The report holds per car ``equilibrium_lap_s``,
+    ``best_response_lap_s`` (best converged solve), ``exploitability_s`` (equilibrium
+    minus best, floored at 0; None if no solve converged) and every attempt. It is also
+    stored in ``solution.meta['verification']`` and ``solution.meta['exploitability_s']``.
+    """
+    solvers = solvers or ResponseSolvers(solution.scenario)
+    report: dict[str, dict] = {}
+    responses: dict[str, CarSolution] = {}
+    for car in cars or solution.scenario.car_names:
+        eq = solution.cars[car]
+        best, _, attempts = solvers.respond(car, solution.cars, starts=starts,
+                                            restarts=restarts)
+        report[car] = {
+            "equilibrium_lap_s": eq.lap_time,
+            "best_response_lap_s": None if best is None else best.lap_time,
+            "exploitability_s": None if best is None else max(0.0, eq.lap_time - best.lap_time),
+            "attempts": [a.as_dict() for a in attempts],
+        }
+        if best is not None:
+            responses[car] = best
+    solution.meta["verification"] = report
+    solution.meta["exploitability_s"] = {c: r["exploitability_s"] for c, r in report.items()}
+    return report, responses
