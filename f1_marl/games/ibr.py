@@ -65,6 +65,7 @@ def iterated_best_response(
     solvers: ResponseSolvers | None = None,
     options: SolverOptions | None = None,
     progress: Progress | None = None,
+    first_starts: Sequence[str] = ("solo", "solo:+1.0", "solo:-1.0"),
     starts: Sequence[str] = ("multipliers", "primal"),
     restarts: int = 1,
 ) -> Solution:
@@ -72,7 +73,9 @@ def iterated_best_response(
 
     Converged (status ``fixed_point``) when a sweep after the first changes no lap time
     by more than ``tol`` [s] and every response converged. Each response is the best
-    over ``starts`` and ``restarts`` (:meth:`ResponseSolvers.respond`).
+    over its starts (``first_starts`` in the first sweep from the solo laps,
+    ``starts`` otherwise) and
+    ``restarts`` (:meth:`ResponseSolvers.respond`).
     ``meta["history"]`` holds one row per response (sweep, car, lap, change, attempts).
     """
     solvers = solvers or ResponseSolvers(scenario, options or SolverOptions(), progress)
@@ -82,7 +85,9 @@ def iterated_best_response(
     converged, status = False, "max_sweeps"
     for sweep in range(1, max_sweeps + 1):
         current, worst, all_ok = best_response_sweep(
-            solvers, current, sweep=sweep, starts=starts, restarts=restarts, history=history)
+            solvers, current, sweep=sweep,
+            starts=first_starts if sweep == 1 and start is None else starts,
+            restarts=restarts, history=history)
         if not all_ok:
             status = "response_failed"
         elif sweep > 1 and worst <= tol:

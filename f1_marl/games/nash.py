@@ -26,7 +26,7 @@ import numpy as np
 
 from f1_marl.games.game import GameNLP
 from f1_marl.games.ibr import iterated_best_response
-from f1_marl.games.response import Progress, ResponseSolvers
+from f1_marl.games.response import THOROUGH_STARTS, Progress, ResponseSolvers
 from f1_marl.games.verify import verify_equilibrium
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import SolverError, SolverOptions
@@ -39,9 +39,10 @@ class GameOptions:
 
     eps_schedule: Sequence[float] = (1e-6,)  # Scholtes relaxation per stage
     start_sweeps: int = 2  # IBR sweeps for the start point ...
-    start_starts: Sequence[str] = ("multipliers",)  # ... each response from these starts
+    start_first: Sequence[str] = ("solo", "solo:+1.0", "solo:-1.0")  # ... first sweep from
+    start_later: Sequence[str] = ("multipliers",)  # ... and later sweeps from these starts
     verify: bool = True  # compute every car's exploitability ...
-    verify_starts: Sequence[str] = ("multipliers", "primal", "solo")  # ... from these
+    verify_starts: Sequence[str] = THOROUGH_STARTS  # ... from these
     restarts: int = 1  # extra primal restarts in every verification response
     exploit_tol: float = 1e-3  # repair the start when a car can gain more than this
     repairs: int = 2  # at most this many repaired re-solves
@@ -104,8 +105,9 @@ def solve_nash(
     solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress)
     meta: dict = {}
     if start is None:
-        ibr = iterated_best_response(scenario, max_sweeps=options.start_sweeps,
-                                     solvers=solvers, starts=options.start_starts, restarts=0)
+        ibr = iterated_best_response(
+            scenario, max_sweeps=options.start_sweeps, solvers=solvers,
+            first_starts=options.start_first, starts=options.start_later, restarts=0)
         start = ibr.cars
         meta["start"] = {"ibr_status": ibr.status, "history": ibr.meta["history"]}
     start_s = time.perf_counter() - t0

@@ -11,6 +11,10 @@ starts:
 * ``primal``: the same primal point with fresh multipliers (IPOPT's barrier start
   perturbs the point enough to leave a shallow basin);
 * ``solo``: the car's solo lap;
+* ``solo:+1.0`` / ``primal:-1.0``: the same, with the lateral offset y shifted by the
+  given metres (clipped to the track limits). Two identical cars on the same line sit
+  exactly on the crest of the lateral wake curves, where the wake has no lateral
+  gradient: a shifted start breaks that symmetry;
 
 then, optionally, restarts: a primal-only re-solve from the best result so far, kept
 while it improves by more than ``tol``.
@@ -28,6 +32,9 @@ from f1_marl.scenario import Scenario
 
 Progress = Callable[[str], None]
 START_KINDS = ("multipliers", "primal", "solo")
+#: Starts of a thorough best response (verification): the spec's three, and the solo lap
+#: shifted 1 m to either side.
+THOROUGH_STARTS = ("multipliers", "primal", "solo", "solo:+1.0", "solo:-1.0")
 
 
 @dataclass
@@ -95,9 +102,7 @@ class ResponseSolvers:
         """Best response of ``car`` to the other cars of ``current`` (fixed), the best
         converged solve over ``starts`` and ``restarts`` (see module docstring).
         Returns (best solution or None, its result, every attempt)."""
-        unknown = set(starts) - set(START_KINDS)
-        if unknown:
-            raise ValueError(f"unknown start(s) {sorted(unknown)}; known: {START_KINDS}")
+        parsed = [_parse_start(kind) for kind in starts]
         solver = self.solver(car)
         others = {n: (c.state("t"), c.state("y")) for n, c in current.items() if n != car}
         best: tuple[CarSolution, NlpResult] | None = None
@@ -112,12 +117,12 @@ class ResponseSolvers:
             if res.success and (best is None or sol.lap_time < best[0].lap_time):
                 best = (sol, res)
 
-        for kind in starts:
-            point = solver.start_from(
-                self.solo(car) if kind == "solo" else current[car],
-                with_multipliers=kind == "multipliers",
-            )
-            if kind == "multipliers" and point.lam_x is None:
+        for kind, (base, shift) in zip(starts, parsed, strict=True):
+            source = self.solo(car) if base == "solo" else current[car]
+            if shift:
+                source = shifted(source, shift, self.scenario)
+            point = solver.start_from(source, with_multipliers=base == "multipliers")
+            if base == "multipliers" and point.lam_x is None:
                 if "primal" in starts:
                     continue  # no multipliers of this layout: the primal start covers it
                 kind = "primal"
@@ -136,3 +141,28 @@ class ResponseSolvers:
     def _say(self, text: str) -> None:
         if self.progress:
             self.progress(text)
+
+
+def _parse_start(kind: str) -> tuple[str, float]:
+    """("base", lateral shift [m]) of a start kind such as ``solo:+1.0``."""
+    base, _, shift = kind.partition(":")
+    if base not in START_KINDS or (shift and base == "multipliers"):
+        raise ValueError(f"unknown start {kind!r}; known: {START_KINDS}, optionally "
+                         "'primal:<metres>' or 'solo:<metres>'")
+    try:
+        return base, float(shift) if shift else 0.0
+    except ValueError:
+        raise ValueError(f"start {kind!r}: the shift must be a number of metres") from None
+
+
+def shifted(car: CarSolution, dy: float, scenario: Scenario) -> CarSolution:
+    """A copy of ``car`` with its lateral offset shifted by ``dy`` [m] (clipped to the
+    track limits, 5 cm inside), without solver vectors: a start point only."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    y_min, y_max = scenario.mesh().y_bounds(car.params.w_car)
+    states = car.states.copy()
+    states[5] = np.clip(states[5] + dy, y_min + 0.05, y_max - 0.05)
+    return replace(car, states=states, w=None, lam_x=None, lam_g=None)

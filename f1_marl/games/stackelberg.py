@@ -55,8 +55,9 @@ def solve_stackelberg(
     solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress)
     meta: dict = {"leader": leader}
     if start is None:
-        ibr = iterated_best_response(scenario, max_sweeps=options.start_sweeps,
-                                     solvers=solvers, starts=options.start_starts, restarts=0)
+        ibr = iterated_best_response(
+            scenario, max_sweeps=options.start_sweeps, solvers=solvers,
+            first_starts=options.start_first, starts=options.start_later, restarts=0)
         start = ibr.cars
         meta["start"] = {"ibr_status": ibr.status, "history": ibr.meta["history"]}
     start_s = time.perf_counter() - t0

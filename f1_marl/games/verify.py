@@ -2,7 +2,8 @@
 
 Fix every other car on its equilibrium trajectory and solve the car's own problem (its
 best response) from several starts: the equilibrium with its multipliers, the
-equilibrium primal only, and the car's solo lap (see :mod:`f1_marl.games.response`).
+equilibrium primal only, the car's solo lap, and the solo lap shifted 1 m to either
+side (see :mod:`f1_marl.games.response`).
 The best lap-time improvement found is the car's *exploitability* (0 for an exact
 equilibrium). A KKT point is only a local equilibrium, and the multiplier warm start
 alone only confirms local stationarity, so the other starts matter (spec section 7).
@@ -12,14 +13,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from f1_marl.games.response import START_KINDS, ResponseSolvers
+from f1_marl.games.response import THOROUGH_STARTS, ResponseSolvers
 from f1_marl.ocp.solution import CarSolution, Solution
 
 
 def verify_equilibrium(
     solution: Solution,
     *,
-    starts: Sequence[str] = START_KINDS,
+    starts: Sequence[str] = THOROUGH_STARTS,
     restarts: int = 1,
     cars: Sequence[str] | None = None,
     solvers: ResponseSolvers | None = None,

@@ -108,6 +108,7 @@ def compile_nlp(
     nlp = {"x": x, "p": p, "f": f, "g": g}
     solver = ca.nlpsol(name, "ipopt", nlp, {
         "ipopt": options.ipopt_options(), "print_time": False, "error_on_fail": False,
+        "record_time": True,
     })
     return CompiledNlp(
         solver=solver, n_var=int(x.shape[0]), n_con=int(g.shape[0]),

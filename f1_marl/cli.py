@@ -1,0 +1,283 @@
+"""Command line: ``f1-marl solve ...``, ``f1-marl replay ...``, ``f1-marl track ...``.
+
+Every command works with no arguments on the built-in default scenario
+(``envs/default.toml``: two cars on the compact circuit). With ``--json`` the last line
+printed is one JSON object (progress lines come before it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from f1_marl.errors import F1MarlError
+from f1_marl.scenario import Scenario, load_scenario
+
+GAMES = ("single", "nash", "stackelberg", "refined", "ibr")
+
+
+def _energy_target(text: str) -> tuple[str, float]:
+    car, sep, value = text.partition("=")
+    try:
+        if not sep or not car:
+            raise ValueError
+        return car, float(value) * 1e6
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--energy-target wants CAR=MJ (e.g. B=-1.0), got {text!r}") from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="f1-marl", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    solve = sub.add_parser("solve", help="solve a single-car problem or a game")
+    solve.add_argument("game", choices=GAMES, help="what to solve")
+    solve.add_argument("--scenario", default="default", help="scenario name or TOML path")
+    solve.add_argument("--track", help="track name or path (overrides the scenario's)")
+    solve.add_argument("--n", type=int, help="mesh size N (default: the track's rule)")
+    solve.add_argument("--gap", type=float,
+                       help="initial gap time [s]: car i starts i*GAP after the first car")
+    solve.add_argument("--leader", help="leader of a Stackelberg game (default: first car)")
+    solve.add_argument("--car", help="the car of a single-car solve (default: first car)")
+    solve.add_argument("--energy-target", type=_energy_target, action="append", default=[],
+                       metavar="CAR=MJ", help="battery change over the lap, per car [MJ]")
+    solve.add_argument("--eps", type=float, nargs="+",
+                       help="Scholtes relaxation schedule of the KKT games")
+    solve.add_argument("--no-verify", action="store_true", help="skip the exploitability check")
+    solve.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    solve.add_argument("--out", default="out", help="output folder (solution .npz and .png)")
+    solve.add_argument("--no-plot", action="store_true", help="do not save a figure")
+    solve.add_argument("--quiet", action="store_true", help="no progress output")
+    solve.add_argument("--json", action="store_true", help="end with one JSON line")
+
+    replay = sub.add_parser("replay", help="replay a saved solution in the environment")
+    replay.add_argument("solution", help="path of a saved solution (.npz)")
+    replay.add_argument("--json", action="store_true", help="end with one JSON line")
+
+    track = sub.add_parser("track", help="print a track's summary and save its map")
+    track.add_argument("name", nargs="?", default="compact", help="track name or path")
+    track.add_argument("--n", type=int, help="mesh size N")
+    track.add_argument("--out", default="out", help="output folder")
+    track.add_argument("--json", action="store_true", help="end with one JSON line")
+    return parser
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    changes: dict[str, Any] = {}
+    if args.track:
+        changes["track"] = args.track
+    if args.n:
+        changes["mesh_n"] = args.n
+    scenario = load_scenario(args.scenario, **changes)
+    if args.gap is not None:
+        first = scenario.cars[0].t_init
+        for i, car in enumerate(scenario.cars):
+            scenario = scenario.with_car(car.name, t_init=first + i * args.gap)
+    for car, target in args.energy_target:
+        scenario = scenario.with_car(car, dE_b_target=target)
+    return scenario
+
+
+def _say(quiet: bool):
+    start = time.perf_counter()
+
+    def say(text: str) -> None:
+        if not quiet:
+            print(f"[{time.perf_counter() - start:7.1f} s] {text}", flush=True)
+
+    return say
+
+
+def _summary(solution, path: Path) -> dict[str, Any]:
+    stats = solution.stats
+    out = {
+        "game": solution.kind,
+        "leader": solution.meta.get("leader"),
+        "status": solution.status,
+        "converged": bool(solution.converged),
+        "lap_time_s": solution.lap_times(),
+        "solve_s": stats.get("solve_s"),
+        "build_s": stats.get("build_s"),
+        "iterations": stats.get("iterations"),
+        "n_var": stats.get("n_var"),
+        "n_con": stats.get("n_con"),
+        "solution": str(path),
+    }
+    if "exploitability_s" in solution.meta:
+        out["exploitability_s"] = solution.meta["exploitability_s"]
+    if "total_s" in stats:
+        out["total_s"] = stats["total_s"]
+    return out
+
+
+def _save(solution, out: Path, stem: str, plot: bool, say) -> Path:
+    path = solution.save(out / f"{stem}.npz")
+    say(f"saved {path}")
+    if plot:
+        try:
+            from f1_marl import plotting
+
+            fig_path = out / f"{stem}.png"
+            if len(solution.cars) > 1:
+                plotting.plot_game(solution, path=fig_path)
+            else:
+                plotting.plot_solution(solution, path=fig_path)
+            say(f"saved {fig_path}")
+        except ImportError as exc:
+            say(f"no figure ({exc}); install the 'plot' extra for figures")
+    return path
+
+
+def _print_result(summary: dict[str, Any], say) -> None:
+    laps = ", ".join(f"{car} {t:.3f} s" for car, t in summary["lap_time_s"].items())
+    say(f"{summary['game']}{' (leader ' + summary['leader'] + ')' if summary.get('leader') else ''}"
+        f": {summary['status']}, laps {laps}")
+    if "exploitability_s" in summary:
+        say("exploitability: " + ", ".join(
+            f"{c} {v * 1e3:.3f} ms" if v is not None else f"{c} n/a"
+            for c, v in summary["exploitability_s"].items()))
+
+
+def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
+    """Run ``f1-marl solve GAME``; returns the JSON summary."""
+    from dataclasses import replace
+
+    from f1_marl.games.nash import GameOptions
+    from f1_marl.ocp.solver import SolverOptions
+
+    say = _say(args.quiet)
+    scenario = _scenario(args)
+    out = Path(args.out)
+    stem = f"{args.game}_{Path(scenario.track_name).stem}"
+    car_opts = SolverOptions(linear_solver=args.linear_solver)
+    say(f"scenario {scenario.name!r} on {scenario.track_name!r}, N = {scenario.mesh().n}, "
+        f"cars {', '.join(f'{c.name} (t0 {c.t_init:+.2f} s)' for c in scenario.cars)}")
+    if args.game == "single":
+        from f1_marl.games.single import solve_single
+
+        car = args.car or scenario.cars[0].name
+        solution = solve_single(scenario, car, options=replace(car_opts, verbose=not args.quiet))
+        summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say))
+        energy = solution.cars[car].energy_summary()
+        say(f"energy: fuel {energy['E_f'] / 1e6:.2f} MJ, battery {energy['dE_b'] / 1e6:+.3f} MJ, "
+            f"K2ES {energy['E_K2ES'] / 1e6:.2f} MJ; {summary['iterations']} iterations, "
+            f"IPOPT {summary['solve_s']:.2f} s, build {summary['build_s']:.2f} s")
+        summary["energy_J"] = {car: energy}
+        _print_result(summary, say)
+        return summary
+
+    game_opts = GameOptions(
+        verify=not args.no_verify, car_solver=car_opts,
+        game_solver=replace(GameOptions().game_solver, linear_solver=args.linear_solver),
+    )
+    if args.eps:
+        game_opts = replace(game_opts, eps_schedule=tuple(args.eps))
+    if args.game == "ibr":
+        from f1_marl.games.ibr import iterated_best_response
+        from f1_marl.games.verify import verify_equilibrium
+
+        solution = iterated_best_response(scenario, options=car_opts, progress=say)
+        if not args.no_verify:
+            verify_equilibrium(solution, restarts=1)
+    elif args.game == "nash":
+        from f1_marl.games.nash import solve_nash
+
+        solution = solve_nash(scenario, options=game_opts, progress=say, raise_on_failure=False)
+    elif args.game == "stackelberg":
+        from f1_marl.games.stackelberg import solve_stackelberg
+
+        solution = solve_stackelberg(scenario, args.leader or scenario.cars[0].name,
+                                     options=game_opts, progress=say, raise_on_failure=False)
+        stem += f"_{solution.meta['leader']}"
+    else:
+        from f1_marl.games.refine import solve_refined
+
+        refined = solve_refined(scenario, options=game_opts, progress=say,
+                                raise_on_failure=False)
+        games = []
+        for kind, leader, sol in refined.games():
+            part = f"{stem}_{kind}" + (f"_{leader}" if leader else "")
+            games.append(_summary(sol, _save(sol, out, part, not args.no_plot, say)))
+            _print_result(games[-1], say)
+        summary = dict(games[0])
+        summary.update(game="refined", games=games, converged=all(g["converged"] for g in games))
+        if refined.classification is not None:
+            summary["taxonomy"] = {"case": refined.classification.case,
+                                   "equilibrium": refined.classification.equilibrium,
+                                   "explanation": refined.classification.explanation}
+            say(f"taxonomy: {refined.classification.case} ({refined.classification.explanation})")
+        return summary
+    summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say))
+    _print_result(summary, say)
+    return summary
+
+
+def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
+    """Run ``f1-marl replay SOLUTION``; returns the JSON summary."""
+    from f1_marl.evaluation import replay_solution
+    from f1_marl.ocp.solution import Solution
+
+    solution = Solution.load(args.solution)
+    report = replay_solution(solution)
+    if not args.json:
+        print(f"replayed {args.solution}: lap time error {report['lap_time_error_s'] * 1e3:.4f} ms"
+              f", max |v| error {report['max_abs_v_error']:.2e} m/s, "
+              f"projections {report['projections']}")
+    return report
+
+
+def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
+    """Run ``f1-marl track NAME``; returns the JSON summary."""
+    from f1_marl.track import load_track
+
+    track = load_track(args.name)
+    mesh = track.mesh(args.n)
+    print(track.summary())
+    print(f"mesh: N = {mesh.n}, steps {mesh.ds.min():.2f}-{mesh.ds.max():.2f} m")
+    out = {"name": track.name, "length_m": track.length, "n": mesh.n}
+    try:
+        from f1_marl import plotting
+
+        path = Path(args.out) / f"track_{Path(track.name).stem}.png"
+        plotting.plot_track(track, mesh, path=path)
+        print(f"saved {path}")
+        out["figure"] = str(path)
+    except ImportError as exc:
+        print(f"no figure ({exc})")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``f1-marl``."""
+    args = _parser().parse_args(argv)
+    handlers = {"solve": cmd_solve, "replay": cmd_replay, "track": cmd_track}
+    try:
+        result = handlers[args.command](args)
+    except (F1MarlError, ValueError, FileNotFoundError) as exc:
+        status = getattr(exc, "status", None)
+        if getattr(args, "json", False):
+            print(json.dumps({"error": str(exc), "status": status, "converged": False}))
+        print(f"f1-marl: error: {exc}", file=sys.stderr)
+        return 1
+    if getattr(args, "json", False):
+        print(json.dumps(result, default=_json_default))
+    converged = result.get("converged", True) if isinstance(result, dict) else True
+    return 0 if converged else 2
+
+
+def _json_default(value: Any) -> Any:
+    if hasattr(value, "item"):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    raise TypeError(f"not JSON serializable: {type(value).__name__}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

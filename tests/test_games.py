@@ -1,0 +1,133 @@
+"""KKT games on the built-in track at a coarse mesh: Nash (verified), IBR agreement,
+refined Stackelberg's guarantee, several cars, taxonomy on constructed costs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from f1_marl.games.game import GameNLP
+from f1_marl.games.ibr import iterated_best_response
+from f1_marl.games.nash import GameOptions, solve_nash
+from f1_marl.games.refine import solve_refined
+from f1_marl.games.response import ResponseSolvers, shifted
+from f1_marl.games.stackelberg import solve_stackelberg
+from f1_marl.games.taxonomy import GameCosts, classify, is_dominant
+from f1_marl.scenario import load_scenario
+
+N = 60
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("default", mesh_n=N)
+
+
+@pytest.fixture(scope="module")
+def solvers(scenario):
+    return ResponseSolvers(scenario)
+
+
+@pytest.fixture(scope="module")
+def nash(scenario, solvers):
+    return solve_nash(scenario, solvers=solvers)
+
+
+def test_nash_converges_and_passes_verification(nash):
+    assert nash.converged and nash.kind == "nash"
+    exploit = nash.meta["exploitability_s"]
+    assert set(exploit) == {"A", "B"}
+    assert all(e is not None and e < 1e-3 for e in exploit.values()), exploit
+    stages = nash.meta["stages"]
+    assert stages and all(s["status"] == "Solve_Succeeded" for s in stages)
+    laps = nash.lap_times()
+    assert laps["B"] > laps["A"]  # B starts behind, in A's dirty air
+    t_gap, y_gap = nash.gap("B", "A")
+    p = nash.scenario.car("B").params
+    assert np.min((t_gap / p.t_gap_min) ** 2 + (y_gap / p.y_gap_min) ** 2) >= 1 - 1e-6
+
+
+def test_ibr_and_kkt_nash_agree(scenario, solvers, nash):
+    ibr = iterated_best_response(scenario, solvers=solvers, start=nash.cars, max_sweeps=4)
+    assert ibr.converged and ibr.status == "fixed_point"
+    for car, lap in nash.lap_times().items():
+        assert ibr.lap_times()[car] == pytest.approx(lap, abs=1e-3)
+
+
+def test_refined_stackelberg_leader_never_worse_than_nash(scenario, nash):
+    refined = solve_refined(scenario, nash=nash, options=GameOptions(verify=False))
+    nash_laps = nash.lap_times()
+    for leader, sg in refined.stackelberg.items():
+        assert sg.converged
+        assert sg.meta["leader"] == leader
+        assert sg.lap_times()[leader] <= nash_laps[leader] + 1e-6  # algorithm 1's bound
+    assert refined.classification is not None
+    assert refined.classification.case in (
+        "non-dominant", "dominant", "concurrent", "nonconcurrent", "stalemate")
+    kinds = [(k, leader) for k, leader, _ in refined.games()]
+    assert kinds == [("nash", None), ("stackelberg", "A"), ("stackelberg", "B")]
+
+
+def test_three_cars_nash_and_single_leader_two_followers():
+    from dataclasses import replace
+
+    scenario = load_scenario("default", mesh_n=40).with_car("B", t_init=1.0)
+    spec = scenario.car("B")
+    scenario = scenario.replace(cars=scenario.cars + (replace(spec, name="C", t_init=2.0),))
+    options = GameOptions(verify=False)
+    nash = solve_nash(scenario, options=options)
+    assert nash.converged and set(nash.cars) == {"A", "B", "C"}
+    sg = solve_stackelberg(scenario, "A", options=options, start=nash.cars)
+    assert sg.converged and sg.meta["followers"] == ["B", "C"]
+
+
+def test_game_layout_and_multiplier_round_trip(scenario, solvers):
+    game = GameNLP(scenario, leaders=("A",))
+    assert game.followers == ("B",) and set(game.blocks) == {"B"}
+    sizes = {name: seg.stop - seg.start for name, seg in game.layout.variables.items()}
+    assert sizes["lam_B"] == game.problems["B"].h.shape[0]
+    start = {n: solvers.solo(n) for n in scenario.car_names}
+    br, _, _ = solvers.respond("B", start, starts=("primal",))
+    z = game.pack({"A": start["A"], "B": br})
+    back = game.cars(z)["B"]
+    np.testing.assert_allclose(back.lam_x, br.lam_x, atol=1e-12)
+    np.testing.assert_allclose(back.lam_g, br.lam_g, atol=1e-12)
+    np.testing.assert_allclose(back.states, br.states, rtol=1e-7)  # up to IPOPT's bound relaxation
+
+
+def test_bad_game_arguments(scenario):
+    with pytest.raises(ValueError, match="partition"):
+        GameNLP(scenario, leaders=("A",), followers=("A", "B"))
+    with pytest.raises(ValueError, match="at least two cars"):
+        solve_nash(scenario.replace(cars=scenario.cars[:1]))
+    with pytest.raises(ValueError, match="unknown start"):
+        ResponseSolvers(scenario).respond("A", {}, starts=("sideways",))
+
+
+def test_shifted_start_stays_on_track(scenario, solvers):
+    car = shifted(solvers.solo("A"), 50.0, scenario)
+    y_min, y_max = scenario.mesh().y_bounds(car.params.w_car)
+    assert np.all(car.state("y") <= y_max) and car.w is None
+
+
+@pytest.mark.parametrize(
+    "costs, case, equilibrium",
+    [
+        # nash (A, B); SG(A,B) (A leads, B follows); SG(B,A) (A follows, B leads)
+        (GameCosts((80.0, 81.0), (79.9, 81.2), (80.3, 80.9)), "non-dominant", None),
+        (GameCosts((80.0, 81.0), (79.9, 80.9), (80.3, 80.9)), "dominant", "SG(A,B)"),
+        (GameCosts((80.0, 81.0), (79.9, 80.9), (79.8, 80.8)), "concurrent", "SG(B,A)"),
+        (GameCosts((80.0, 81.0), (79.7, 80.9), (79.9, 80.8)), "nonconcurrent", None),
+        (GameCosts((80.0, 81.0), (79.9, 80.7), (79.8, 80.9)), "stalemate", None),
+    ],
+)
+def test_taxonomy_cases(costs, case, equilibrium):
+    result = classify(costs)
+    assert result.case == case
+    assert result.equilibrium == equilibrium
+
+
+def test_dominance_needs_a_strict_gain():
+    assert not is_dominant(80.0, 81.0, 80.0, 81.0)
+    assert is_dominant(79.99, 81.0, 80.0, 81.0)
+    assert not is_dominant(79.0, 81.1, 80.0, 81.0)

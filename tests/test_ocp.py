@@ -1,0 +1,139 @@
+"""Single-car OCP: convergence, mesh refinement, physics checks, save/load, warm start,
+errors, KKT conditions at the IPOPT solution, best response (slipstream, collision)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from f1_marl.games.single import best_response, solve_single
+from f1_marl.ocp.car_solver import CarSolver
+from f1_marl.ocp.kkt import kkt_block
+from f1_marl.ocp.solution import Solution
+from f1_marl.ocp.solver import SolverError
+from f1_marl.physics import envelope_usage, mguk_dc_power, propulsive_power
+from f1_marl.scenario import load_scenario
+
+N = 80
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("default", mesh_n=N)
+
+
+@pytest.fixture(scope="module")
+def solo(scenario):
+    return solve_single(scenario)
+
+
+def test_converges_with_plausible_lap(solo):
+    assert solo.converged and solo.status == "Solve_Succeeded"
+    lap = solo.lap_times()["A"]
+    assert 38.0 < lap < 45.0  # 2.87 km at about 250 km/h on average
+    assert solo.stats["iterations"] < 300
+
+
+def test_lap_time_stable_under_mesh_refinement():
+    coarse = solve_single(load_scenario("default", mesh_n=120)).lap_times()["A"]
+    fine = solve_single(load_scenario("default", mesh_n=240)).lap_times()["A"]
+    assert abs(fine - coarse) / fine < 0.01
+
+
+def test_physics_of_the_solution(solo, scenario):
+    car = solo.cars["A"]
+    p = car.params
+    energy = car.energy_summary()
+    assert energy["dE_b"] >= p.dE_b_target - 1e-2  # J: battery end condition
+    # IPOPT relaxes bounds by 1e-8 relative (bound_relax_factor)
+    assert energy["E_K2ES"] <= p.E_K2ES_max * (1 + 1e-8)
+    assert energy["E_f"] <= p.E_f_max * (1 + 1e-8)
+    v = car.state("v")[:-1]
+    P_f, P_k, P_brk, P_K2ES, a_lat = car.controls
+    F_long = propulsive_power(P_f, P_k, P_brk, p) / v
+    use_acc, use_dec = envelope_usage(v, a_lat, np.maximum(F_long, 0), np.minimum(F_long, 0), p)
+    assert np.max(np.maximum(use_acc, use_dec)) <= 1 + 1e-6  # friction ellipses
+    P_kdc = mguk_dc_power(P_k, p)
+    assert np.all(P_kdc >= p.P_kdc_min - 1e-3) and np.all(P_kdc <= p.P_kdc_max + 1e-3)
+    assert np.all(P_K2ES <= np.minimum(P_kdc, 0) + 1e-3)  # the harvest is counted
+    # the racing line uses the track: it touches a limit in the corners
+    y_min, y_max = scenario.mesh().y_bounds(p.w_car)
+    y = car.state("y")
+    assert np.min(y - y_min) < 0.05 and np.min(y_max - y) < 0.05
+
+
+def test_save_load_round_trip(solo, tmp_path):
+    path = solo.save(tmp_path / "solo")
+    assert path.suffix == ".npz"
+    back = Solution.load(path)
+    assert back.kind == solo.kind and back.status == solo.status
+    assert back.scenario == solo.scenario
+    np.testing.assert_array_equal(back.s, solo.s)
+    for name, car in solo.cars.items():
+        other = back.cars[name]
+        for field in ("states", "controls", "F_acc", "c_x_int", "c_z_int", "w", "lam_x",
+                      "lam_g"):
+            np.testing.assert_array_equal(getattr(other, field), getattr(car, field))
+    assert back.stats["iterations"] == solo.stats["iterations"]
+
+
+def test_load_rejects_other_files(tmp_path):
+    path = tmp_path / "x.npz"
+    np.savez(path, a=np.zeros(3))
+    with pytest.raises(ValueError, match="not an f1_marl solution"):
+        Solution.load(path)
+
+
+def test_warm_start_from_own_solution(solo, scenario):
+    again = solve_single(scenario, guess=solo)
+    assert again.converged
+    assert again.stats["iterations"] <= max(5, solo.stats["iterations"] // 10)
+    assert again.lap_times()["A"] == pytest.approx(solo.lap_times()["A"], abs=1e-6)
+
+
+def test_infeasible_energy_target_raises_with_status(scenario):
+    bad = scenario.with_car("A", dE_b_target=3.0e6)  # E_b0 + 3 MJ > E_b_max = 4 MJ
+    with pytest.raises(SolverError) as info:
+        solve_single(bad)
+    err = info.value
+    assert err.status in ("Infeasible_Problem_Detected", "Restoration_Failed",
+                          "Maximum_Iterations_Exceeded", "Local_Infeasibility")
+    assert err.status in str(err)
+    assert err.result is not None and err.result.x.size > 0  # last iterate kept
+    assert err.solution is not None and not err.solution.converged
+
+
+def test_kkt_conditions_hold_at_ipopt_solution(scenario):
+    solver = CarSolver(scenario, "A")
+    car, result = solver.solve()
+    block = kkt_block(solver.problem)
+    lam, mu = block.multipliers_from_ipopt(result.lam_x, result.lam_g)
+    check = ca.Function("kkt", [solver.problem.w, solver.problem.p, block.lam, block.mu],
+                        [block.stationarity, block.c, block.mu * block.c])
+    stationarity, c, comp = (np.array(v).ravel() for v in check(
+        result.x, solver.param_vector(), lam, mu))
+    assert np.max(np.abs(stationarity)) < 1e-6
+    assert np.max(c) < 1e-6 and np.min(mu) >= 0
+    assert np.min(comp) > -1e-6
+    lam_x, lam_g = block.multipliers_to_ipopt(lam, mu)
+    np.testing.assert_allclose(lam_x, result.lam_x, atol=1e-12)
+    np.testing.assert_allclose(lam_g, result.lam_g, atol=1e-12)
+
+
+def test_best_response_slipstream_and_collision():
+    """On a straight-dominated track the car 0.3 s behind a fixed car is faster than
+    alone (drag reduction), and never violates the collision ellipse."""
+    scenario = load_scenario("default", track="speedway", mesh_n=100).with_car("B", t_init=0.3)
+    alone = {n: solve_single(scenario, n) for n in ("A", "B")}
+    fixed = Solution(kind="fixed", scenario=scenario, s=alone["A"].s,
+                     cars={"A": alone["A"].cars["A"], "B": alone["B"].cars["B"]},
+                     converged=True, status="given")
+    br = best_response(scenario, "B", fixed)
+    assert br.converged
+    assert br.lap_times()["B"] < alone["B"].lap_times()["B"] - 0.3
+    t_gap, y_gap = br.gap("B", "A")
+    p = scenario.car("B").params
+    assert np.min((t_gap / p.t_gap_min) ** 2 + (y_gap / p.y_gap_min) ** 2) >= 1 - 1e-6
+    assert br.cars["B"].c_x_int.max() > 0.2  # it uses the wake
+    np.testing.assert_array_equal(br.cars["A"].states, alone["A"].cars["A"].states)
