@@ -26,11 +26,16 @@ def __getattr__(name: str):
         from f1_marl import track
 
         return getattr(track, name)
+    if name in ("parallel_env", "env"):
+        import importlib
+
+        module = importlib.import_module("f1_marl.env")  # callable: f1_marl.env(...) is AEC
+        return module if name == "env" else module.parallel_env
     raise AttributeError(f"module 'f1_marl' has no attribute {name!r}")
 
 
 __all__ = [
     "F1MarlError", "InvalidParameterError", "ScenarioError", "TrackFormatError",
     "TrackNotFoundError", "Scenario", "load_scenario", "VehicleParams", "load_vehicle",
-    "load_track", "Track", "Mesh",
+    "load_track", "Track", "Mesh", "parallel_env", "env",
 ]

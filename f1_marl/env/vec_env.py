@@ -1,0 +1,299 @@
+"""A stable-baselines3 VecEnv over the batched simulator: many races in one array.
+
+Needs the optional extra ``f1_marl[rl]`` (stable-baselines3); only this module imports
+it. Every car of every race is one of the VecEnv's environments (parameter sharing:
+one policy drives all cars, each from its own observation), so ``num_envs = n_races *
+n_cars`` and index ``e * n_cars + i`` is car i of race e. One ``step`` advances all
+races with one call of :func:`f1_marl.sim.step`: no Python loop over environments.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from f1_marl.env.parallel import COLLISIONS, REWARDS, Penalties, _choice
+from f1_marl.env.spaces import (
+    DEFAULT_PREVIEW_M,
+    action_space,
+    build_layout,
+    observation_space,
+    observe_batch,
+)
+from f1_marl.ocp.guess import quasi_steady_speed
+from f1_marl.scenario import Scenario, load_scenario
+from f1_marl.sim import (
+    NPX,
+    SimState,
+    Tolerances,
+    build_model,
+    controls_from_normalized,
+    initial_state,
+    put_envs,
+    retire,
+    step,
+    wake,
+)
+
+
+class F1VecEnv(VecEnv):
+    """``n_races`` races of the scenario's cars as a VecEnv of ``n_races * n_cars``
+    environments, normalized actions (clipped to [-1, 1]; NaN raises), the observations
+    and rewards of :class:`~f1_marl.env.F1RacingEnv` (same layout, same penalties).
+
+    Episodes: a race ends for all its cars when the last lap is done (terminated), when
+    any of its cars stops racing (that car terminated, the others truncated, with
+    ``infos[k]["TimeLimit.truncated"] = True`` so that SB3 bootstraps their values), or
+    after ``max_steps`` steps (truncated). A race that ends is reset at once, its cars'
+    last observations in ``infos[k]["terminal_observation"]``; ``infos[k]`` then also
+    holds ``retired`` (the reason or None), ``finished`` and ``race_time`` [s]. Starts
+    are drawn like ``F1RacingEnv.reset`` from the VecEnv's own generator (``seed()``).
+    Track limits: ``"terminate"`` or ``"wall"``; collisions: as in the PettingZoo env.
+    Wrap with ``VecMonitor`` for episode returns.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "default",
+        n_races: int = 64,
+        *,
+        laps: int = 1,
+        reward: str = "time",
+        track_limits: str = "terminate",
+        collisions: str = "terminate",
+        max_steps: int | None = None,
+        preview_m: tuple[float, ...] = DEFAULT_PREVIEW_M,
+        penalties: Penalties | None = None,
+        tolerances: Tolerances | None = None,
+        seed: int | None = None,
+        **scenario_overrides: Any,
+    ) -> None:
+        if not isinstance(n_races, int) or n_races < 1:
+            raise ValueError(f"n_races must be an integer >= 1, got {n_races!r}")
+        _choice("reward", reward, REWARDS)
+        _choice("track_limits", track_limits, ("terminate", "wall"))
+        _choice("collisions", collisions, COLLISIONS)
+        if max_steps is not None and (not isinstance(max_steps, int) or max_steps < 1):
+            raise ValueError(f"max_steps must be None or an integer >= 1, got {max_steps!r}")
+        self.scenario = load_scenario(scenario, **scenario_overrides)
+        self.model = build_model(
+            self.scenario, laps=laps, walls=track_limits == "wall", tolerances=tolerances
+        )
+        self.layout = build_layout(self.model, preview_m)
+        self.n_races = n_races
+        self.n_cars = self.model.n_cars
+        self.reward_mode = reward
+        self.track_limits = track_limits
+        self.collisions = collisions if self.scenario.collision else "ignore"
+        self.max_steps = max_steps
+        self.penalties = penalties or Penalties()
+        self.render_mode = None
+        self._rng = np.random.default_rng(seed)
+        mesh = self.scenario.mesh()
+        self._v_start = np.array(
+            [
+                c.v_init
+                if c.v_init > 0
+                else quasi_steady_speed(mesh.s, mesh.curvature, mesh.slope, c.params)[0]
+                for c in self.scenario.cars
+            ]
+        )
+        super().__init__(
+            n_races * self.n_cars, observation_space(self.layout), action_space("normalized", None)
+        )
+        self._actions: np.ndarray | None = None
+        self.state: SimState | None = None
+
+    # --- VecEnv API --------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        """Start every race; returns the observations (num_envs, obs_size) float32."""
+        if self._seeds[0] is not None:
+            self._rng = np.random.default_rng(self._seeds[0])
+        self._reset_seeds()
+        self._reset_options()
+        self.state, self._E_b_target = self._starts(self.n_races)
+        self._steps = np.zeros(self.n_races, dtype=np.int64)
+        self._t_start = self.state.t.copy()
+        self._wake = wake(self.model, self.state)
+        return self._observe(self.state, self._wake, self._E_b_target)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store the actions (num_envs, 4) for :meth:`step_wait`."""
+        self._actions = actions
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """Advance every race by one mesh interval; returns (obs, rewards, dones, infos)."""
+        if self.state is None or self._actions is None:
+            raise ValueError("call reset() and step_async(actions) before step_wait()")
+        m = self.model
+        E, C = self.n_races, self.n_cars
+        a = np.asarray(self._actions, dtype=np.float64)
+        if a.shape != (E * C, 4):
+            raise ValueError(f"actions must have shape ({E * C}, 4), got {a.shape}")
+        if not np.isfinite(a).all():
+            bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
+            raise ValueError(
+                f"action of environment {bad} (race {bad // C}, car "
+                f"{m.car_names[bad % C]!r}) is not finite: {a[bad].tolist()}"
+            )
+        a = np.ascontiguousarray(np.clip(a, -1.0, 1.0).reshape(E, C, 4).transpose(2, 0, 1))
+        st = self.state
+        c_x, c_z = self._wake
+        u = controls_from_normalized(
+            st.cars,
+            a[0],
+            a[1],
+            a[2],
+            a[3],
+            c_z,
+            m.curvature_cars.take(st.node, axis=0),
+            m.stacked,
+            NPX,
+        )
+        racing = st.active
+        st, rep = step(m, st, u, wake_now=(c_x, c_z), k2es_follows=True)
+        out = np.zeros((E, C), dtype=bool)
+        if self.track_limits == "terminate":
+            out |= rep.off_track
+        if self.collisions == "terminate":
+            out |= rep.collision
+        if out.any():
+            st = retire(st, out)
+        stopped = rep.stalled | rep.spun | out
+        rewards = self._rewards(st, rep, racing, stopped)
+        self._steps += 1
+        ended = rep.finished | stopped.any(axis=1)
+        if self.max_steps is not None:
+            ended |= self._steps >= self.max_steps
+        self._wake = wake(m, st)
+        obs = self._observe(st, self._wake, self._E_b_target)
+        infos: list[dict[str, Any]] = [{} for _ in range(E * C)]
+        races = np.flatnonzero(ended)
+        if races.size:
+            reasons = np.where(
+                rep.stalled,
+                "stalled",
+                np.where(rep.spun, "spun", np.where(rep.off_track & out, "off_track", "collision")),
+            )
+            for e in races.tolist():
+                for i in range(C):
+                    k = e * C + i
+                    own_stop = bool(stopped[e, i])
+                    infos[k] = {
+                        "terminal_observation": obs[k].copy(),
+                        "TimeLimit.truncated": not (own_stop or bool(rep.finished[e])),
+                        "retired": str(reasons[e, i]) if own_stop else None,
+                        "finished": bool(rep.finished[e]) and not own_stop,
+                        "race_time": float(st.t[e, i] - self._t_start[e, i]),
+                    }
+            fresh, target = self._starts(races.size)
+            st = put_envs(st, races, fresh)
+            self._E_b_target = self._E_b_target.copy()
+            self._E_b_target[races] = target
+            self._t_start = self._t_start.copy()
+            self._t_start[races] = fresh.t
+            self._steps[races] = 0
+            w_x, w_z = wake(m, fresh)
+            self._wake = (
+                _put_rows(self._wake[0], races, w_x),
+                _put_rows(self._wake[1], races, w_z),
+            )
+            rows = (races[:, None] * C + np.arange(C)[None, :]).ravel()
+            obs[rows] = self._observe(fresh, (w_x, w_z), target)
+        self.state = st
+        dones = np.repeat(ended, C)
+        return obs, rewards.ravel().astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        """Nothing to release (no subprocesses, no windows)."""
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The attribute of the (one, shared) environment, once per index."""
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of the shared environment (all indices share it)."""
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        """Call a method of the shared environment, once per index."""
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """No environment is wrapped by a Gymnasium wrapper."""
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """No rendering in the batched env (render one race with F1RacingEnv)."""
+        return [None for _ in range(self.num_envs)]
+
+    # --- internals ---------------------------------------------------------------------
+    def _starts(self, n: int) -> tuple[SimState, np.ndarray]:
+        """n new starts drawn from the scenario's ranges, and their battery targets [J]."""
+        m = self.model
+        cols: dict[str, list[np.ndarray]] = {"t": [], "y": [], "E_b": []}
+        for i, c in enumerate(self.scenario.cars):
+            for key, rng_, value in (
+                ("t", c.t_init_range, c.t_init),
+                ("y", c.y_init_range, c.y_init),
+                ("E_b", c.E_b0_range, c.params.E_b0),
+            ):
+                cols[key].append(
+                    self._rng.uniform(*rng_, size=n)
+                    if rng_ is not None
+                    else np.full(n, float(value))
+                )
+            cols["y"][-1] = np.clip(cols["y"][-1], m.y_min[0, i], m.y_max[0, i])
+        t, y, E_b = (np.stack(cols[k], axis=1) for k in ("t", "y", "E_b"))
+        phi = np.array([c.phi_init for c in self.scenario.cars])
+        state = initial_state(m, n, v=self._v_start, y=y, phi=phi, t=t, E_b=E_b)
+        return state, E_b + m.stacked.dE_b_target
+
+    def _observe(
+        self, state: SimState, wake_now: tuple[np.ndarray, np.ndarray], target: np.ndarray
+    ) -> np.ndarray:
+        obs = observe_batch(self.model, self.layout, state, wake_now[0], wake_now[1], target)
+        return obs.reshape(-1, self.layout.size)
+
+    def _rewards(self, st: SimState, rep, racing: np.ndarray, stopped: np.ndarray) -> np.ndarray:
+        """The rewards of F1RacingEnv, (n_races, n_cars): -dt (+ the others' mean dt),
+        penalties subtracted."""
+        m = self.model
+        pen = self.penalties
+        dt = rep.dt
+        reward = -dt
+        if self.reward_mode == "competitive" and self.n_cars > 1:
+            n_other = racing.sum(axis=1, keepdims=True) - racing
+            others = (dt.sum(axis=1, keepdims=True) - dt) / np.maximum(n_other, 1)
+            reward = reward + np.where(n_other > 0, others, 0.0)
+        if stopped.any():
+            to_go = m.laps * m.length - (st.lap * m.length + m.s.take(st.node))
+            reward = reward - stopped * (
+                pen.retire_s + np.maximum(to_go, 0.0)[:, None] / pen.retire_speed
+            )
+        reward = reward - pen.wall_s * rep.wall
+        if self.collisions == "penalize":
+            reward = reward - pen.collision_s * rep.collision
+        if rep.line.any():
+            short = np.maximum(self._E_b_target - st.E_b, 0.0)
+            reward = reward - rep.line[:, None] * (pen.battery_s_per_MJ * short / 1e6)
+        return np.where(racing, reward, 0.0)
+
+
+def _put_rows(full: np.ndarray, rows: np.ndarray, part: np.ndarray) -> np.ndarray:
+    out = full.copy()
+    out[rows] = part
+    return out
+
+
+__all__ = ["F1VecEnv"]

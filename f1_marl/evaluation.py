@@ -1,0 +1,216 @@
+"""Where the solver and the environment meet: a solver solution replayed in the env,
+and policies raced against each other.
+
+* :func:`replay_solution` - every car of a :class:`~f1_marl.ocp.solution.Solution`
+  replayed (physical actions, the solution's own start) and compared with the solver's
+  states: the check that the env and the NLP step the same model.
+* :func:`evaluate_policies` - episodes of given policies: lap times, finishes, winners,
+  gaps (for RL benchmarks).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from f1_marl.env.parallel import F1RacingEnv
+from f1_marl.ocp.solution import Solution
+from f1_marl.physics import STATE_NAMES
+from f1_marl.policies import Policy, ReplayPolicy, start_of
+from f1_marl.scenario import Scenario
+
+#: Replay consistency thresholds of the tests (and of ``consistent`` in the result).
+LAP_TIME_TOL_S = 1e-3
+V_TOL = 1e-2
+
+
+def replay_solution(
+    solution: Solution, *, env_kwargs: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """Replay every car of ``solution`` in :class:`F1RacingEnv` and compare.
+
+    The env runs the solution's scenario for one lap in physical action mode from the
+    solution's node-0 state (t_init, v, y, phi, E_b0), with track limits and collisions
+    reported but not ending the run (``env_kwargs`` may change any env argument).
+
+    Returns a JSON-friendly dict: ``lap_time_error_s`` (env minus solver of the car with
+    the largest absolute error, signed), ``max_abs_lap_time_error_s``,
+    ``max_abs_v_error`` [m/s] (over cars and nodes), ``projections`` (number of car
+    steps on which some control was projected), ``consistent`` (lap times within 1 ms,
+    speeds within 0.01 m/s, no projection), ``steps`` and ``cars``: per car the lap
+    times, the largest absolute error of every state over the nodes, the projections
+    by limit (count and largest violation), off-track and collision step counts and
+    the retirement reason.
+    """
+    scenario: Scenario = solution.scenario
+    names = list(scenario.car_names)
+    missing = [n for n in names if n not in solution.cars]
+    if missing:
+        raise ValueError(f"the solution has no trajectory for car(s) {missing} of its scenario")
+    kwargs = {"track_limits": "ignore", "collisions": "ignore", **(env_kwargs or {})}
+    env = F1RacingEnv(scenario, action_mode="physical", laps=1, **kwargs)
+    n_nodes = env.model.n_nodes
+    if solution.s.shape != (n_nodes,) or not np.allclose(solution.s, env.model.s, atol=1e-6):
+        raise ValueError("the solution's mesh is not its scenario's mesh")
+    policies = {n: ReplayPolicy(solution, n) for n in names}
+    obs, infos = env.reset(options={"start": start_of(solution, names)})
+    states = {n: np.full((7, n_nodes), np.nan) for n in names}
+    for n in names:
+        states[n][:, 0] = [infos[n]["state"][k] for k in STATE_NAMES]
+    per_car = {
+        n: {
+            "projected_steps": 0,
+            "limits": Counter(),
+            "max_violation": {},
+            "off_track_steps": 0,
+            "collision_steps": 0,
+            "retired": None,
+        }
+        for n in names
+    }
+    steps = 0
+    last: dict[str, dict] = {}
+    while env.agents:
+        actions = {a: policies[a](obs[a], infos[a]) for a in env.agents}
+        obs, _, _, _, infos = env.step(actions)
+        steps += 1
+        for a, info in infos.items():
+            rec = per_car[a]
+            states[a][:, steps] = [info["state"][k] for k in STATE_NAMES]
+            if info["projections"]:
+                rec["projected_steps"] += 1
+                for limit, value in info["projections"].items():
+                    rec["limits"][limit] += 1
+                    rec["max_violation"][limit] = max(
+                        rec["max_violation"].get(limit, 0.0), float(value)
+                    )
+            rec["off_track_steps"] += int(info["off_track"])
+            rec["collision_steps"] += int(info["collision"])
+            rec["retired"] = info["retired"]
+            last[a] = info
+    cars: dict[str, Any] = {}
+    for n in names:
+        ref = solution.car(n)
+        env_states = states[n]
+        reached = ~np.isnan(env_states[0])
+        errors = np.abs(env_states[:, reached] - ref.states[:, reached]).max(axis=1)
+        lap_env = last[n]["lap_times"][0] if last[n]["lap_times"] else float("nan")
+        rec = per_car[n]
+        cars[n] = {
+            "lap_time_solver_s": ref.lap_time,
+            "lap_time_env_s": lap_env,
+            "lap_time_error_s": lap_env - ref.lap_time,
+            "max_abs_state_error": dict(zip(STATE_NAMES, errors.tolist(), strict=True)),
+            "nodes_reached": int(reached.sum()),
+            "projected_steps": rec["projected_steps"],
+            "projections_by_limit": dict(rec["limits"]),
+            "max_violation": rec["max_violation"],
+            "off_track_steps": rec["off_track_steps"],
+            "collision_steps": rec["collision_steps"],
+            "retired": rec["retired"],
+        }
+    worst = max(names, key=lambda n: abs(np.nan_to_num(cars[n]["lap_time_error_s"], nan=np.inf)))
+    lap_error = cars[worst]["lap_time_error_s"]
+    v_error = max(cars[n]["max_abs_state_error"]["v"] for n in names)
+    projections = sum(cars[n]["projected_steps"] for n in names)
+    return {
+        "kind": solution.kind,
+        "cars": cars,
+        "steps": steps,
+        "lap_time_error_s": lap_error,
+        "max_abs_lap_time_error_s": abs(lap_error),
+        "max_abs_v_error": v_error,
+        "projections": projections,
+        "consistent": bool(
+            abs(lap_error) <= LAP_TIME_TOL_S and v_error <= V_TOL and projections == 0
+        ),
+    }
+
+
+def evaluate_policies(
+    policies: Mapping[str, Policy],
+    *,
+    scenario: str | Scenario = "default",
+    episodes: int = 10,
+    seed: int = 0,
+    env_kwargs: Mapping[str, Any] | None = None,
+    reset_options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Race ``policies`` (one per car of the scenario) for ``episodes`` episodes (seeds
+    ``seed``, ``seed + 1``, ...) in :class:`F1RacingEnv` (``env_kwargs`` passed on,
+    ``reset_options`` given to every reset, e.g. a replayed solution's start).
+
+    Returns per car: ``mean_return``, ``finish_rate``, ``mean_race_time_s`` and
+    ``mean_lap_time_s`` (over finished episodes, NaN if none), ``wins`` (finished first:
+    the earliest time at the finish line among the finishers), ``mean_gap_to_leader_s``
+    (mean over the steps of t_i - min_j t_j at the common node, while racing) and
+    ``retired`` (reason -> count); plus ``episodes`` and ``winners`` (one name or None
+    per episode).
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes!r}")
+    kwargs = dict(env_kwargs or {})
+    env_probe = F1RacingEnv(scenario, **{k: v for k, v in kwargs.items() if k != "action_mode"})
+    names = env_probe.possible_agents
+    if sorted(policies) != sorted(names):
+        raise ValueError(f"need one policy per car {names}, got {sorted(policies)}")
+    modes = {n: policies[n].action_mode for n in names}
+    env = F1RacingEnv(scenario, action_mode=modes, **kwargs)
+    stats = {
+        n: {
+            "returns": [],
+            "race_times": [],
+            "lap_times": [],
+            "gaps": [],
+            "finished": 0,
+            "wins": 0,
+            "retired": Counter(),
+        }
+        for n in names
+    }
+    winners: list[str | None] = []
+    for ep in range(episodes):
+        obs, infos = env.reset(seed=seed + ep, options=dict(reset_options or {}))
+        t0 = {n: infos[n]["state"]["t"] for n in names}
+        returns = dict.fromkeys(names, 0.0)
+        finish_t: dict[str, float] = {}
+        while env.agents:
+            actions = {a: policies[a](obs[a], infos[a]) for a in env.agents}
+            obs, rewards, _, _, infos = env.step(actions)
+            t_now = {a: infos[a]["state"]["t"] for a in infos}
+            leader = min(t_now.values())
+            for a, info in infos.items():
+                returns[a] += rewards[a]
+                stats[a]["gaps"].append(t_now[a] - leader)
+                if info["finished"]:
+                    finish_t[a] = t_now[a]
+                    stats[a]["lap_times"].extend(info["lap_times"])
+                elif info["retired"] is not None:
+                    stats[a]["retired"][info["retired"]] += 1
+        for n in names:
+            stats[n]["returns"].append(returns[n])
+            if n in finish_t:
+                stats[n]["finished"] += 1
+                stats[n]["race_times"].append(finish_t[n] - t0[n])
+        winner = min(finish_t, key=finish_t.get) if finish_t else None
+        winners.append(winner)
+        if winner is not None:
+            stats[winner]["wins"] += 1
+    cars = {}
+    for n in names:
+        s = stats[n]
+        cars[n] = {
+            "mean_return": float(np.mean(s["returns"])),
+            "finish_rate": s["finished"] / episodes,
+            "mean_race_time_s": float(np.mean(s["race_times"]))
+            if s["race_times"]
+            else float("nan"),
+            "mean_lap_time_s": float(np.mean(s["lap_times"])) if s["lap_times"] else float("nan"),
+            "wins": s["wins"],
+            "mean_gap_to_leader_s": float(np.mean(s["gaps"])) if s["gaps"] else float("nan"),
+            "retired": dict(s["retired"]),
+        }
+    return {"episodes": episodes, "cars": cars, "winners": winners}

@@ -1,0 +1,218 @@
+"""Policies for the F1 environments: one interface for scripted, replayed and learned.
+
+A policy is any object with an ``action_mode`` attribute (``"normalized"`` or
+``"physical"``, see :class:`f1_marl.env.F1RacingEnv`) that is called as
+``policy(observation, info) -> action`` with its car's latest observation and info
+(from ``reset`` or ``step``). This module needs neither PettingZoo nor Gymnasium.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from f1_marl.ocp.guess import quasi_steady_speed
+from f1_marl.ocp.solution import CarSolution, Solution
+from f1_marl.physics import (
+    State,
+    centerline_speed,
+    external_power,
+    gearbox_power,
+)
+from f1_marl.physics.powertrain import fuel_power_for, pu_power_from_gearbox
+from f1_marl.scenario import Scenario
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the environments' helpers expect of a policy."""
+
+    action_mode: str
+
+    def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The action for this observation and info."""
+        ...
+
+
+class ReplayPolicy:
+    """Plays a solver solution's controls for one car, step by step (physical mode).
+
+    At mesh node k (``info["node"]``) it returns the controls of interval k of the
+    solution (P_f, P_k, P_brk, P_K2ES [W], a_lat [m/s^2]); on later laps the same lap
+    again. Open loop: from the solution's own start state (see
+    :func:`f1_marl.evaluation.replay_solution`) it reproduces the solution's states.
+    """
+
+    action_mode = "physical"
+
+    def __init__(self, solution: Solution | CarSolution, car: str | None = None) -> None:
+        if isinstance(solution, Solution):
+            car = car or next(iter(solution.cars))
+            solution = solution.car(car)
+        self.car = solution.name
+        self._controls = np.ascontiguousarray(solution.controls.T, dtype=np.float64)
+
+    @property
+    def n_steps(self) -> int:
+        """Steps per lap of the solution (N - 1)."""
+        return int(self._controls.shape[0])
+
+    def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Controls [SI] of the interval starting at node ``info["node"]``."""
+        k = int(info["node"])
+        if not 0 <= k < self.n_steps:
+            raise ValueError(
+                f"replay of {self.car!r}: node {k} is outside the solution's "
+                f"{self.n_steps} intervals (is the env on the solution's mesh?)"
+            )
+        return self._controls[k].copy()
+
+
+def start_of(solution: Solution, cars: list[str] | None = None) -> dict[str, dict[str, float]]:
+    """The solution's start state per car, as ``reset(options={"start": ...})`` takes it
+    (t [s], v [m/s], y [m], phi [rad], E_b [J] at node 0)."""
+    out = {}
+    for name in cars or list(solution.cars):
+        c = solution.car(name)
+        out[name] = {key: float(c.state(key)[0]) for key in ("t", "v", "y", "phi")}
+        out[name]["E_b"] = float(c.state("E_b")[0])
+    return out
+
+
+class CenterlinePolicy:
+    """A scripted driver (physical mode) with the MGU-K idle: follows a line parallel
+    to the centerline at a quasi-steady speed profile (f1_marl.ocp.guess) planned with
+    ``power_fraction`` of the power, ``brake_margin`` of the braking grip and
+    ``grip_margin`` of the lateral grip (margins for the explicit Euler step and the
+    wake's downforce loss).
+
+    Line: y = 0, or, within ``follow_s`` behind another car (``info["gaps"]``),
+    ``offset`` [m] beside that car's line (on the side with more room), out of its
+    wake, 1.5 m inside the limits. Lateral: a_lat = v v_c gamma (the centerline's own)
+    minus a critically damped feedback v^2 (2 phi + (y - y_line) / L) / L with L =
+    max(``lookahead``, 3 ds) [m] (stable for the mesh's step ds). Longitudinal: the
+    propulsive power that reaches the profile's speed at the next node (fuel above the
+    engine's drag, brake below), scaled by sqrt(1 - C_z) in a wake (``info["wake"]``:
+    the grip left) and by 0.85 when less than ``min_gap_s`` behind a car not clear
+    sideways. The env's projection keeps it within the grip.
+    """
+
+    action_mode = "physical"
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        car: str,
+        *,
+        power_fraction: float = 0.9,
+        brake_margin: float = 0.7,
+        grip_margin: float = 0.9,
+        lookahead: float = 25.0,
+        follow_s: float = 1.5,
+        offset: float = 2.5,
+        min_gap_s: float = 0.3,
+    ) -> None:
+        for name, value in (
+            ("power_fraction", power_fraction),
+            ("brake_margin", brake_margin),
+            ("grip_margin", grip_margin),
+        ):
+            if not 0 < value <= 1:
+                raise ValueError(f"{name} must be in (0, 1], got {value!r}")
+        if lookahead <= 0 or follow_s < 0 or offset < 0 or min_gap_s < 0:
+            raise ValueError("lookahead must be > 0 m; follow_s, offset, min_gap_s >= 0")
+        mesh = scenario.mesh()
+        self.car = car
+        self.params = p = scenario.car(car).params
+        self.lookahead = float(lookahead)
+        self.follow_s = float(follow_s)
+        self.offset = float(offset)
+        self.min_gap_s = float(min_gap_s)
+        self._ds = np.asarray(mesh.ds, dtype=float)
+        self._gamma = np.asarray(mesh.curvature, dtype=float)
+        self._theta = np.asarray(mesh.slope, dtype=float)
+        self._y_min, self._y_max = mesh.y_bounds(p.w_car)
+        # 99 % of the highest power the gearbox model delivers, -1/(4 a_g) [W]
+        self._pg_peak = 0.99 * (-0.25 / min(p.a_g, -1e-12))
+        plan = p.replace(
+            beta_dec2=brake_margin * p.beta_dec2,
+            beta_dec1=brake_margin * p.beta_dec1,
+            beta_dec0=brake_margin * p.beta_dec0,
+            alpha2=grip_margin * p.alpha2,
+            alpha1=grip_margin * p.alpha1,
+            alpha0=grip_margin * p.alpha0,
+        )
+        self._v_target = quasi_steady_speed(
+            mesh.s, mesh.curvature, mesh.slope, plan, power_fraction=power_fraction
+        )
+
+    def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Controls [SI] for the state ``info["state"]`` at node ``info["node"]``."""
+        p = self.params
+        k = int(info["node"])
+        x = State(**info["state"])
+        gamma, ds = self._gamma[k], self._ds[k]
+        y_line, close = 0.0, False
+        ahead = [
+            (t_gap, y_gap)
+            for t_gap, y_gap in info.get("gaps", {}).values()
+            if 0.0 < t_gap < self.follow_s
+        ]
+        if ahead:
+            t_gap, y_gap = min(ahead)
+            y_other = x.y - y_gap
+            right = self._y_max[k] - y_other >= y_other - self._y_min[k]
+            y_line = y_other + (self.offset if right else -self.offset)
+            y_line = min(max(y_line, self._y_min[k] + 1.5), self._y_max[k] - 1.5)
+            close = t_gap < self.min_gap_s and abs(y_gap) < 1.5 * p.y_gap_min
+        v_c = float(centerline_speed(x.v, x.y, x.phi, gamma))
+        L = max(self.lookahead, 3.0 * ds)
+        a_lat = x.v * v_c * gamma - x.v * x.v * (2.0 * x.phi + (x.y - y_line) / L) / L
+        c_z = float(info.get("wake", {}).get("C_z", 0.0))
+        v_goal = self._v_target[k + 1] * math.sqrt(1.0 - c_z) * (0.85 if close else 1.0)
+        P_ext = float(external_power(x.v, a_lat, 0.0, self._theta[k], p))
+        P_p = P_ext + p.m * x.v * v_c * (v_goal - x.v) / ds
+        P_coast = float(gearbox_power(-p.P_e0, p))
+        if P_p >= P_coast:
+            P_u = float(pu_power_from_gearbox(min(P_p, self._pg_peak), p))
+            P_f, P_brk = float(np.clip(fuel_power_for(P_u, 0.0, p), 0.0, p.P_f_max)), 0.0
+        else:
+            P_f, P_brk = 0.0, min(P_coast - P_p, p.P_brk_max)
+        return np.array([P_f, 0.0, P_brk, 0.0, float(np.clip(a_lat, p.a_lat_min, p.a_lat_max))])
+
+
+class RandomPolicy:
+    """Uniform random normalized actions from its own seeded generator."""
+
+    action_mode = "normalized"
+
+    def __init__(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """A random action in [-1, 1]^4 (float32)."""
+        return self._rng.uniform(-1.0, 1.0, size=4).astype(np.float32)
+
+
+class ModelPolicy:
+    """A learned model with a stable-baselines3-style ``predict(obs, deterministic)``
+    acting in ``action_mode`` (normalized by default)."""
+
+    def __init__(
+        self, model: Any, *, deterministic: bool = True, action_mode: str = "normalized"
+    ) -> None:
+        if not hasattr(model, "predict"):
+            raise TypeError("model must have a predict(observation, deterministic=...) method")
+        self.model = model
+        self.deterministic = deterministic
+        self.action_mode = action_mode
+
+    def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The model's action for ``observation``."""
+        action, _ = self.model.predict(observation, deterministic=self.deterministic)
+        return np.asarray(action)
+
+
+__all__ = ["Policy", "ReplayPolicy", "CenterlinePolicy", "RandomPolicy", "ModelPolicy", "start_of"]

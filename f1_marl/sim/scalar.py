@@ -1,0 +1,200 @@
+"""Scalar path of the simulator: one environment, Python floats per car.
+
+The same step as :func:`f1_marl.sim.simulator.step` (the same per-car core
+:func:`~f1_marl.sim.core.advance_car` and the same physics functions, on
+``ops.MATH``), for the single environment behind the PettingZoo env: on two cars it
+takes about 55 us per step where the batched numpy path takes about 275 us, numpy's
+per-call overhead dwarfing the arithmetic on arrays of two elements.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+from f1_marl.physics import MATH, Control, State, collision_margin, combine_reductions, wake_factors
+from f1_marl.sim.core import MATHX, CarOutcome, advance_car
+from f1_marl.sim.model import WAKE_GATE, SimModel
+
+
+class RaceState(NamedTuple):
+    """One race: each car's physics state (floats, SI), the common mesh node, the laps
+    completed and which cars are still racing."""
+
+    cars: tuple[State, ...]
+    node: int
+    lap: int
+    active: tuple[bool, ...]
+
+
+class CarReport(NamedTuple):
+    """What one step did to one racing car."""
+
+    controls: Control  # applied (projected) controls, SI
+    projections: dict[str, float]  # limit -> violation before projection, only those > 0
+    infeasible: bool  # some limits could not all hold
+    dt: float  # s, time spent on the step
+    c_x: float  # -, wake drag reduction felt on the step
+    c_z: float  # -, wake downforce reduction felt on the step
+    off_track: bool
+    wall: bool
+    stalled: bool
+    spun: bool
+    collision: bool
+
+
+class RaceReport(NamedTuple):
+    """What one step did to the race; ``cars[i]`` is None for a car not racing."""
+
+    cars: tuple[CarReport | None, ...]
+    line: bool  # reached the line (node N-1)
+    finished: bool  # reached the line on the last lap
+    E_f_end: tuple[float, ...]  # J, E_f at the new node before a lap reset
+    E_K2ES_end: tuple[float, ...]  # J, E_K2ES at the new node before a lap reset
+
+
+def race_start(
+    model: SimModel,
+    *,
+    v: Sequence[float],
+    y: Sequence[float],
+    phi: Sequence[float],
+    t: Sequence[float],
+    E_b: Sequence[float],
+) -> RaceState:
+    """A race at node 0: per car speed [m/s], offset [m], heading [rad], time [s] and
+    battery [J]; E_f = E_K2ES = 0."""
+    cars = tuple(
+        State(float(v[i]), 0.0, float(E_b[i]), float(t[i]), 0.0, float(y[i]), float(phi[i]))
+        for i in range(model.n_cars)
+    )
+    return RaceState(cars=cars, node=0, lap=0, active=(True,) * model.n_cars)
+
+
+def race_wake(model: SimModel, state: RaceState) -> tuple[tuple[float, float], ...]:
+    """(C_x_int, C_z_int) [-] felt by every car at the current node (zero for cars not
+    racing and without a wake)."""
+    n = model.n_cars
+    if not model.wake or n < 2:
+        return ((0.0, 0.0),) * n
+    out = []
+    for i in range(n):
+        if not state.active[i]:
+            out.append((0.0, 0.0))
+            continue
+        xi = state.cars[i]
+        cx, cz = [], []
+        for j in range(n):
+            if j != i and state.active[j]:
+                xj = state.cars[j]
+                t_gap = xi.t - xj.t
+                if t_gap <= WAKE_GATE:  # the curves are exactly 0 here (car ahead)
+                    continue
+                a, b = wake_factors(t_gap, xi.y - xj.y, model.cars[i], MATH)
+                cx.append(a)
+                cz.append(b)
+        out.append((float(combine_reductions(cx)), float(combine_reductions(cz))))
+    return tuple(out)
+
+
+def _collided(model: SimModel, cars: Sequence[State], racing: Sequence[bool]) -> list[bool]:
+    n = model.n_cars
+    hit = [False] * n
+    if not model.collision:
+        return hit
+    for i in range(n):
+        if not racing[i]:
+            continue
+        p = model.cars[i]
+        for j in range(n):
+            if j != i and racing[j]:
+                m = collision_margin(cars[i].t - cars[j].t, cars[i].y - cars[j].y, p)
+                if m < -p.tol_collision:
+                    hit[i] = True
+    return hit
+
+
+def step_race(
+    model: SimModel,
+    state: RaceState,
+    controls: Sequence[Control | None],
+    *,
+    wake_now: Sequence[tuple[float, float]] | None = None,
+    k2es_follows: Sequence[bool] | None = None,
+) -> tuple[RaceState, RaceReport]:
+    """Advance every racing car by one mesh interval (``controls[i]`` is ignored for a
+    car not racing). Same semantics as :func:`f1_marl.sim.simulator.step`."""
+    k = state.node
+    tables = model.lists
+    ds, gamma, theta = tables.ds[k], tables.curvature[k], tables.slope[k]
+    wake_now = race_wake(model, state) if wake_now is None else wake_now
+    follows = k2es_follows or (False,) * model.n_cars
+    y_lo, y_hi = tables.y_min[k + 1], tables.y_max[k + 1]
+    outcomes: list[CarOutcome | None] = []
+    cars = []
+    for i, x in enumerate(state.cars):
+        if not state.active[i]:
+            outcomes.append(None)
+            cars.append(x)
+            continue
+        c_x, c_z = wake_now[i]
+        o = advance_car(
+            x,
+            controls[i],
+            ds,
+            gamma,
+            theta,
+            c_x,
+            c_z,
+            y_lo[i],
+            y_hi[i],
+            model.cars[i],
+            MATHX,
+            k2es_follows=follows[i],
+            walls=model.walls,
+        )
+        outcomes.append(o)
+        cars.append(o.x)
+    hit = _collided(model, cars, state.active)
+    node = k + 1
+    line = node == model.n_nodes - 1
+    finished = line and state.lap + 1 >= model.laps
+    E_f_end = tuple(x.E_f for x in cars)
+    E_K2ES_end = tuple(x.E_K2ES for x in cars)
+    lap = state.lap
+    if line and not finished:
+        cars = [x._replace(E_f=0.0, E_K2ES=0.0) for x in cars]
+        node, lap = 0, lap + 1
+    reports: list[CarReport | None] = []
+    active = []
+    for i, o in enumerate(outcomes):
+        if o is None:
+            reports.append(None)
+            active.append(False)
+            continue
+        c_x, c_z = wake_now[i]
+        reports.append(
+            CarReport(
+                o.u,
+                {name: v for name, v in o.violations.items() if v > 0.0},
+                o.infeasible,
+                o.dt,
+                c_x,
+                c_z,
+                o.off_track,
+                o.wall,
+                o.stalled,
+                o.spun,
+                hit[i],
+            )
+        )
+        active.append(not (o.stalled or o.spun))
+    new_state = RaceState(cars=tuple(cars), node=node, lap=lap, active=tuple(active))
+    return new_state, RaceReport(tuple(reports), line, finished, E_f_end, E_K2ES_end)
+
+
+def retire_cars(state: RaceState, cars: Sequence[bool]) -> RaceState:
+    """The race with the cars marked in ``cars`` no longer racing."""
+    return state._replace(
+        active=tuple(a and not c for a, c in zip(state.active, cars, strict=True))
+    )

@@ -1,0 +1,366 @@
+"""The PettingZoo environment: API, seeding, determinism, validation, ends, rewards,
+laps, rendering."""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+
+import f1_marl
+from f1_marl.env import F1RacingEnv, Penalties, parallel_env
+from f1_marl.env.spaces import observe_batch, observe_race
+from f1_marl.physics import (
+    MATH,
+    Control,
+    State,
+    envelope_usage,
+    propulsive_power,
+    split_longitudinal_force,
+)
+from f1_marl.policies import CenterlinePolicy
+from f1_marl.sim import initial_state, race_wake
+
+COARSE = {"mesh_n": 120}
+
+
+def _env(**kwargs) -> F1RacingEnv:
+    return parallel_env(**{**COARSE, **kwargs})
+
+
+@functools.cache
+def _shared_env() -> F1RacingEnv:
+    return _env()
+
+
+def _drive(env: F1RacingEnv, policy, seed: int = 0, options=None):
+    """One episode: lists of (obs, rewards, terms, truncs, infos) per step."""
+    obs, infos = env.reset(seed=seed, options=options)
+    out = []
+    while env.agents:
+        result = env.step({a: policy(a, obs[a], infos[a]) for a in env.agents})
+        obs, infos = result[0], result[4]
+        out.append(result)
+    return out
+
+
+def _centerline(env: F1RacingEnv):
+    pols = {a: CenterlinePolicy(env.scenario, a) for a in env.possible_agents}
+    return lambda a, o, i: pols[a](o, i)
+
+
+def test_pettingzoo_parallel_api() -> None:
+    parallel_api_test(_env(), num_cycles=200)
+    parallel_api_test(_env(track_limits="wall", laps=2), num_cycles=300)
+
+
+def test_pettingzoo_parallel_seed() -> None:
+    parallel_seed_test(lambda: _env())
+
+
+def test_pettingzoo_aec_api() -> None:
+    api_test(f1_marl.env(**COARSE), num_cycles=60)
+
+
+def test_entry_points() -> None:
+    assert isinstance(f1_marl.parallel_env(**COARSE), F1RacingEnv)
+    assert f1_marl.env(**COARSE).unwrapped.metadata["name"] == "f1_marl_racing_v0"
+
+
+def test_same_seed_same_actions_whole_episodes_identical() -> None:
+    def run():
+        env = _env(track_limits="wall")
+        rng = np.random.default_rng(5)
+        record = []
+        for episode in range(3):
+            obs, _ = env.reset(seed=11 + episode)
+            record.append(np.concatenate(list(obs.values())))
+            while env.agents:
+                actions = {a: rng.uniform(-0.4, 0.4, 4).astype(np.float32) for a in env.agents}
+                obs, rew, _, _, _ = env.step(actions)
+                record.append(np.concatenate(list(obs.values()) + [np.array(list(rew.values()))]))
+        return record
+
+    first, second = run(), run()
+    assert len(first) == len(second) > 10
+    for a, b in zip(first, second, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_reset_randomizes_the_start_within_the_scenarios_ranges() -> None:
+    env = _env()
+    starts = []
+    for seed in range(12):
+        _, infos = env.reset(seed=seed)
+        starts.append([infos[a]["state"][k] for a in env.agents for k in ("t", "y", "E_b")])
+    starts = np.array(starts)
+    b = env.scenario.car("B")
+    assert np.all((starts[:, 3] >= b.t_init_range[0]) & (starts[:, 3] <= b.t_init_range[1]))
+    assert np.all(np.abs(starts[:, [1, 4]]) <= 1.0)
+    assert np.all((starts[:, [2, 5]] >= 1.8e6) & (starts[:, [2, 5]] <= 2.2e6))
+    assert np.all(starts[:, 0] == 0.0)  # A has no t_init range
+    assert len({tuple(row) for row in starts.round(9)}) == 12
+    _, again = env.reset(seed=3)
+    assert [again[a]["state"]["t"] for a in env.agents] == starts[3, [0, 3]].tolist()
+    _, fixed = env.reset(seed=3, options={"start": {"B": {"t": 0.6, "v": 50.0, "y": -0.5}}})
+    assert (fixed["B"]["state"]["t"], fixed["B"]["state"]["v"], fixed["B"]["state"]["y"]) == (
+        0.6,
+        50.0,
+        -0.5,
+    )
+
+
+def test_spaces_are_cached_and_agents_emptied_and_picklable() -> None:
+    env = _env(track_limits="wall")
+    assert env.observation_space("A") is env.observation_space("A")
+    assert env.action_space("B") is env.action_space("B")
+    obs, infos = env.reset(seed=0)
+    assert set(obs) == set(infos) == {"A", "B"}
+    for _ in range(5):
+        env.step({a: np.full(4, 0.1, np.float32) for a in env.agents})
+    clone = pickle.loads(pickle.dumps(env))
+    actions = {a: np.array([0.3, 0.2, -1.0, 0.05], np.float32) for a in env.agents}
+    o1, r1, *_ = env.step(actions)
+    o2, r2, *_ = clone.step(actions)
+    assert r1 == r2 and all(np.array_equal(o1[a], o2[a]) for a in o1)
+    steps = _drive(env, _centerline_normalized(env))
+    assert env.agents == [] and steps[-1][2] == {"A": True, "B": True}
+    with pytest.raises(ValueError, match="race is over"):
+        env.step({})
+
+
+def _centerline_normalized(env: F1RacingEnv):
+    """Normalized actions that follow the centerline slowly (lateral 0)."""
+    return lambda a, o, i: np.array([-0.6, 0.0, -1.0, 0.0], np.float32)
+
+
+@pytest.mark.parametrize(
+    ("actions", "match"),
+    [
+        ({"A": [0.0, 0.0, 0.0, float("nan")], "B": [0.0] * 4}, "'A' is not finite"),
+        ({"A": [0.0] * 3, "B": [0.0] * 4}, r"'A' must have shape \(4,\)"),
+        ({"A": [0.0] * 4, "B": [[0.0] * 4]}, r"'B' must have shape"),
+        ({"A": [0.0] * 4, "B": [0.0, 1.5, 0.0, 0.0]}, r"'B' is outside \[-1, 1\] in \['mguk'\]"),
+        ({"A": [0.0] * 4, "B": ["fast"] * 4}, "'B' is not numeric"),
+        ({"A": [0.0] * 4}, r"no action for agent\(s\) \['B'\]"),
+        ({"A": [0.0] * 4, "B": [0.0] * 4, "C": [0.0] * 4}, r"agent\(s\) \['C'\] that are not"),
+    ],
+)
+def test_bad_actions_raise_naming_the_agent(actions, match) -> None:
+    env = _env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(actions)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    action=st.lists(
+        st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=0, max_size=6
+    )
+)
+def test_any_bad_action_raises_a_value_error_naming_the_agent(action) -> None:
+    env = _shared_env()
+    env.reset(seed=0)
+    arr = np.array(action, dtype=np.float32)
+    valid = arr.shape == (4,) and bool(np.all(np.isfinite(arr))) and bool(np.all(np.abs(arr) <= 1))
+    if valid:
+        env.step({"A": arr, "B": np.zeros(4, np.float32)})
+    else:
+        with pytest.raises(ValueError, match="agent 'B'"):
+            env.step({"A": np.zeros(4, np.float32), "B": arr})
+
+
+def test_clip_actions_option_and_physical_mode_projection() -> None:
+    env = _env(clip_actions=True)
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({"A": np.array([2.0, 0.0, -1.0, 0.0]), "B": np.zeros(4)})
+    assert infos["A"]["controls"]["P_f"] == pytest.approx(env.model.cars[0].P_f_max)
+    env = _env(action_mode={"A": "physical"})
+    assert env.action_space("A").shape == (5,) and env.action_space("B").shape == (4,)
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({"A": np.array([2e6, 0.0, 0.0, 1e4, 0.0]), "B": np.zeros(4)})
+    assert infos["A"]["projections"]["P_f"] == pytest.approx(2e6 - env.model.cars[0].P_f_max)
+    assert "P_K2ES" in infos["A"]["projections"]
+    assert infos["A"]["controls"]["P_K2ES"] == 0.0
+
+
+def test_time_reward_sums_to_minus_the_lap_time() -> None:
+    env = _env(action_mode="physical", penalties=Penalties(battery_s_per_MJ=0.0))
+    steps = _drive(env, _centerline(env), seed=2)
+    final = steps[-1][4]
+    for a in env.possible_agents:
+        assert final[a]["finished"] and final[a]["retired"] is None
+        total = sum(s[1][a] for s in steps)
+        assert total == pytest.approx(-final[a]["lap_times"][0], abs=1e-9)
+        assert sum(final[a]["sector_times"]) == pytest.approx(final[a]["lap_times"][0])
+        assert len(final[a]["sector_times"]) == 3
+
+
+def test_competitive_reward_is_zero_sum_for_two_cars() -> None:
+    no_penalty = Penalties(battery_s_per_MJ=0.0)  # penalties are each car's own
+    env = _env(action_mode="physical", reward="competitive", penalties=no_penalty)
+    steps = _drive(env, _centerline(env), seed=2)
+    for _, rewards, *_ in steps:
+        assert sum(rewards.values()) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_two_laps_reset_the_budgets_and_time_each_lap() -> None:
+    env = _env(action_mode="physical", laps=2, sectors=2)
+    steps = _drive(env, _centerline(env), seed=0)
+    assert len(steps) == 2 * env.model.steps_per_lap
+    line = steps[env.model.steps_per_lap - 1][4]["A"]
+    assert line["node"] == 0 and line["lap"] == 1 and line["state"]["E_f"] == 0.0
+    final = steps[-1][4]["A"]
+    assert len(final["lap_times"]) == 2 and len(final["sector_times"]) == 4
+    assert final["lap_times"][1] < final["lap_times"][0] + 1.0
+
+
+def test_battery_penalty_at_the_line() -> None:
+    scenario = f1_marl.load_scenario("default", **COARSE).with_car("A", dE_b_target=1e6)
+    env = F1RacingEnv(scenario, action_mode="physical", penalties=Penalties(battery_s_per_MJ=7.0))
+    steps = _drive(env, _centerline(env), seed=0, options={"start": {"A": {"E_b": 2e6}}})
+    info = steps[-1][4]["A"]
+    short = 2e6 + 1e6 - info["state"]["E_b"]
+    rewards = [s[1]["A"] for s in steps]
+    assert short > 0.5e6
+    assert sum(rewards) == pytest.approx(-info["lap_times"][0] - 7.0 * short / 1e6, abs=1e-9)
+
+
+def test_leaving_the_track_ends_the_car_walls_keep_it() -> None:
+    steer = lambda a, o, i: np.array([0.0, 0.0, -1.0, 1.0 if a == "A" else 0.0], np.float32)  # noqa: E731
+    env = _env()
+    steps = _drive(env, steer, seed=0)
+    ends = {a: s[4][a] for s in steps for a in s[4] if s[2][a]}
+    assert ends["A"]["retired"] == "off_track" and ends["A"]["off_track"]
+    out_step = next(k for k, s in enumerate(steps) if s[2].get("A"))
+    reward = steps[out_step][1]["A"]
+    pen = env.penalties
+    assert reward < -pen.retire_s
+    assert "A" not in steps[out_step + 1][0]
+    walls = _env(track_limits="wall")
+    steps = _drive(walls, steer, seed=0)
+    assert any(s[4]["A"]["wall"] for s in steps if "A" in s[4])
+    assert all(s[4]["A"]["retired"] != "off_track" for s in steps if "A" in s[4])
+
+
+def test_collision_terminates_both_cars_or_is_penalized() -> None:
+    start = {"A": {"t": 0.0, "y": 0.0}, "B": {"t": 0.06, "y": 0.0}}
+    slow = lambda a, o, i: np.array([-0.5, 0.0, -1.0, 0.0], np.float32)  # noqa: E731
+    env = _env()
+    obs, infos = env.reset(seed=0, options={"start": start})
+    _, rewards, terms, _, infos = env.step({a: slow(a, obs[a], infos[a]) for a in env.agents})
+    assert terms == {"A": True, "B": True}
+    assert infos["A"]["retired"] == infos["B"]["retired"] == "collision"
+    env = _env(collisions="penalize", penalties=Penalties(collision_s=2.0))
+    obs, infos = env.reset(seed=0, options={"start": start})
+    _, rewards, terms, _, infos = env.step({a: slow(a, obs[a], infos[a]) for a in env.agents})
+    assert terms == {"A": False, "B": False} and infos["B"]["collision"]
+    assert rewards["B"] == pytest.approx(-infos["B"]["state"]["t"] + 0.06 - 2.0)
+
+
+def test_truncation_by_step_limit() -> None:
+    env = _env(max_steps=7)
+    obs, _ = env.reset(seed=0)
+    for _ in range(7):
+        _, _, terms, truncs, _ = env.step(
+            {a: np.array([-0.5, 0, -1, 0], np.float32) for a in env.agents}
+        )
+    assert truncs == {"A": True, "B": True} and not any(terms.values()) and env.agents == []
+
+
+def test_scalar_and_batched_observations_agree() -> None:
+    env = _env()
+    _, _ = env.reset(seed=4)
+    for _ in range(9):
+        env.step({a: np.array([0.2, 0.3, -1.0, 0.0], np.float32) for a in env.agents})
+    race = env._race
+    wake_now = race_wake(env.model, race)
+    scalar = observe_race(env.model, env.layout, race, wake_now, env._E_b_target)
+    cols = np.array(race.cars).T[:, None, :]
+    batch = initial_state(env.model, 1, v=cols[0], y=cols[5], phi=cols[6], t=cols[3], E_b=cols[2])
+    batch = batch._replace(
+        E_f=cols[1], E_K2ES=cols[4], node=np.array([race.node]), lap=np.array([race.lap])
+    )
+    c = np.array(wake_now).T[:, None, :]
+    batched = observe_batch(
+        env.model, env.layout, batch, c[0], c[1], np.array(env._E_b_target)[None, :]
+    )
+    np.testing.assert_allclose(np.stack(scalar), batched[0], rtol=1e-6, atol=1e-6)
+    assert len(env.layout.names) == env.observation_space("A").shape[0] == 39
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), scale=st.floats(0.05, 1.0), walls=st.booleans())
+def test_random_actions_keep_states_finite_and_within_their_limits(seed, scale, walls) -> None:
+    env = _env(track_limits="wall" if walls else "terminate")
+    rng = np.random.default_rng(seed)
+    for episode in range(2):
+        obs, infos = env.reset(seed=seed + episode)
+        while env.agents:
+            actions = {a: (scale * rng.uniform(-1, 1, 4)).astype(np.float32) for a in env.agents}
+            prev = {a: infos[a] for a in env.agents}
+            obs, rewards, terms, truncs, infos = env.step(actions)
+            for a, info in infos.items():
+                p = env.model.cars[env._index[a]]
+                x = State(**info["state"])
+                assert all(math.isfinite(v) for v in x) and math.isfinite(rewards[a])
+                assert np.all(np.isfinite(obs[a])) and env.observation_space(a).contains(obs[a])
+                assert -p.tol_E_b <= x.E_b <= p.E_b_max + p.tol_E_b
+                assert x.E_f <= p.E_f_max + p.tol_E_f and x.E_K2ES <= p.E_K2ES_max + p.tol_E_K2ES
+                assert x.v >= p.v_min and abs(x.phi) <= p.phi_max
+                assert not info["infeasible"]
+                u = Control(**info["controls"])
+                x0 = State(**prev[a]["state"])
+                F = propulsive_power(u.P_f, u.P_k, u.P_brk, p) / x0.v
+                use = envelope_usage(x0.v, u.a_lat, *split_longitudinal_force(F, MATH), p)
+                assert max(use) <= (1 - info["wake"]["C_z"]) ** 2 + p.tol_envelope
+
+
+def test_render_rgb_array_and_lazy_matplotlib() -> None:
+    env = _env(render_mode="rgb_array", action_mode="physical")
+    pols = _centerline(env)
+    obs, infos = env.reset(seed=0)
+    for _ in range(30):
+        obs, _, _, _, infos = env.step({a: pols(a, obs[a], infos[a]) for a in env.agents})
+    frame = env.render()
+    assert frame.shape == (675, 1200, 3) and frame.dtype == np.uint8
+    assert frame.std() > 10  # not blank
+    env.close()
+    with pytest.raises(ValueError, match="render_mode"):
+        _env().render()
+    code = (
+        "import sys, numpy as np, f1_marl.env as E; e = E.parallel_env(mesh_n=120); "
+        "e.reset(seed=0); e.step({a: np.zeros(4, np.float32) for a in e.agents}); "
+        "print('matplotlib' in sys.modules, 'stable_baselines3' in sys.modules)"
+    )
+    root = Path(__file__).resolve().parents[1]
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
+    }
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env, cwd=root
+    )
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="reward"):
+        _env(reward="fastest")
+    with pytest.raises(ValueError, match="action_mode"):
+        _env(action_mode="joystick")
+    with pytest.raises(TypeError, match="unknown argument"):
+        _env(lapz=2)
+    with pytest.raises(ValueError, match="unknown agent"):
+        _env().reset(options={"start": {"Z": {"t": 0.0}}})
