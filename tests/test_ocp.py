@@ -88,7 +88,7 @@ def test_load_rejects_other_files(tmp_path):
 def test_warm_start_from_own_solution(solo, scenario):
     again = solve_single(scenario, guess=solo)
     assert again.converged
-    assert again.stats["iterations"] <= max(5, solo.stats["iterations"] // 10)
+    assert again.stats["iterations"] <= solo.stats["iterations"] // 4
     assert again.lap_times()["A"] == pytest.approx(solo.lap_times()["A"], abs=1e-6)
 
 

@@ -95,11 +95,11 @@ def test_evaluate_policies_reports_finishes_winners_gaps(scenario, duel) -> None
 
 
 @pytest.mark.needs_shared_tracks
-def test_real_circuit_replay_with_a_tight_solver_tolerance() -> None:
+def test_real_circuit_replay_at_the_default_solver_tolerance() -> None:
     """On a real circuit's full mesh (Catalunya, N = 465) the open-loop replay
     amplifies IPOPT's defects by about 1e9 over the lap (fixed braking power is unstable
-    in v): with IPOPT's default tol = 1e-8 the lap drifts by about 13 ms, with tol =
-    1e-10 the replay is exact again (docs/environment.md)."""
+    in v): with tol = 1e-8 the lap drifted by about 13 ms; the solver's default
+    tolerances (1e-10) replay exactly (docs/environment.md)."""
     scenario = load_scenario("default", track="Catalunya")
-    tight = SolverOptions(tol=1e-10, acceptable_tol=1e-10, extra={"constr_viol_tol": 1e-10})
-    _assert_consistent(replay_solution(solve_single(scenario, options=tight)))
+    assert SolverOptions().tol <= 1e-10 and SolverOptions().constr_viol_tol <= 1e-10
+    _assert_consistent(replay_solution(solve_single(scenario)))

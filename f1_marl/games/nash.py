@@ -46,8 +46,10 @@ class GameOptions:
     restarts: int = 1  # extra primal restarts in every verification response
     exploit_tol: float = 1e-3  # repair the start when a car can gain more than this
     repairs: int = 2  # at most this many repaired re-solves
+    # The outer NLP is a relaxed MPCC: its overall error stalls near 1e-9, so it stops at
+    # 1e-8 (the constraint violation, which the replay needs small, stays at 1e-10).
     game_solver: SolverOptions = field(default_factory=lambda: SolverOptions(
-        warm_start=True, mu_init=1e-6, max_iter=1000))
+        warm_start=True, mu_init=1e-6, max_iter=1000, tol=1e-8, acceptable_tol=1e-6))
     car_solver: SolverOptions = field(default_factory=SolverOptions)
 
 

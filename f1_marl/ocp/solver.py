@@ -22,8 +22,13 @@ class SolverOptions:
     """Settings of one IPOPT solve (fields documented; defaults tuned for this model)."""
 
     linear_solver: str = "mumps"  # any linear solver IPOPT was built with (ma27, spral...)
-    tol: float = 1e-8  # IPOPT's overall tolerance
-    acceptable_tol: float = 1e-6
+    # Tight by default: the replay of a solution's controls is open loop, and braking at
+    # a given power is unstable in s (a car slightly too fast brakes slightly less), so a
+    # 1e-8 defect grows to ~10 ms over a Catalunya lap; 1e-10 replays to 1e-6 s, for a
+    # few more iterations (docs/benchmarks.md).
+    tol: float = 1e-10  # IPOPT's overall tolerance (scaled NLP error)
+    acceptable_tol: float = 1e-10
+    constr_viol_tol: float = 1e-10  # unscaled constraint violation at termination
     max_iter: int = 1500
     verbose: bool = False  # print IPOPT's iteration table
     print_every: int = 1  # with verbose: print every n-th iteration line
@@ -38,6 +43,7 @@ class SolverOptions:
             "linear_solver": self.linear_solver,
             "tol": self.tol,
             "acceptable_tol": self.acceptable_tol,
+            "constr_viol_tol": self.constr_viol_tol,
             "max_iter": self.max_iter,
             "print_level": 5 if self.verbose else 0,
             "print_frequency_iter": max(1, self.print_every),
