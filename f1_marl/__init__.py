@@ -35,7 +35,18 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "F1MarlError", "InvalidParameterError", "ScenarioError", "TrackFormatError",
-    "TrackNotFoundError", "Scenario", "load_scenario", "VehicleParams", "load_vehicle",
-    "load_track", "Track", "Mesh", "parallel_env", "env",
+    "F1MarlError",
+    "InvalidParameterError",
+    "ScenarioError",
+    "TrackFormatError",
+    "TrackNotFoundError",
+    "Scenario",
+    "load_scenario",
+    "VehicleParams",
+    "load_vehicle",
+    "load_track",
+    "Track",
+    "Mesh",
+    "parallel_env",
+    "env",
 ]

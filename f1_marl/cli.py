@@ -29,7 +29,8 @@ def _energy_target(text: str) -> tuple[str, float]:
         return car, float(value) * 1e6
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"--energy-target wants CAR=MJ (e.g. B=-1.0), got {text!r}") from None
+            f"--energy-target wants CAR=MJ (e.g. B=-1.0), got {text!r}"
+        ) from None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -41,14 +42,22 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--scenario", default="default", help="scenario name or TOML path")
     solve.add_argument("--track", help="track name or path (overrides the scenario's)")
     solve.add_argument("--n", type=int, help="mesh size N (default: the track's rule)")
-    solve.add_argument("--gap", type=float,
-                       help="initial gap time [s]: car i starts i*GAP after the first car")
+    solve.add_argument(
+        "--gap", type=float, help="initial gap time [s]: car i starts i*GAP after the first car"
+    )
     solve.add_argument("--leader", help="leader of a Stackelberg game (default: first car)")
     solve.add_argument("--car", help="the car of a single-car solve (default: first car)")
-    solve.add_argument("--energy-target", type=_energy_target, action="append", default=[],
-                       metavar="CAR=MJ", help="battery change over the lap, per car [MJ]")
-    solve.add_argument("--eps", type=float, nargs="+",
-                       help="Scholtes relaxation schedule of the KKT games")
+    solve.add_argument(
+        "--energy-target",
+        type=_energy_target,
+        action="append",
+        default=[],
+        metavar="CAR=MJ",
+        help="battery change over the lap, per car [MJ]",
+    )
+    solve.add_argument(
+        "--eps", type=float, nargs="+", help="Scholtes relaxation schedule of the KKT games"
+    )
     solve.add_argument("--no-verify", action="store_true", help="skip the exploitability check")
     solve.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
     solve.add_argument("--out", default="out", help="output folder (solution .npz and .png)")
@@ -136,12 +145,18 @@ def _save(solution, out: Path, stem: str, plot: bool, say) -> Path:
 
 def _print_result(summary: dict[str, Any], say) -> None:
     laps = ", ".join(f"{car} {t:.3f} s" for car, t in summary["lap_time_s"].items())
-    say(f"{summary['game']}{' (leader ' + summary['leader'] + ')' if summary.get('leader') else ''}"
-        f": {summary['status']}, laps {laps}")
+    say(
+        f"{summary['game']}{' (leader ' + summary['leader'] + ')' if summary.get('leader') else ''}"
+        f": {summary['status']}, laps {laps}"
+    )
     if "exploitability_s" in summary:
-        say("exploitability: " + ", ".join(
-            f"{c} {v * 1e3:.3f} ms" if v is not None else f"{c} n/a"
-            for c, v in summary["exploitability_s"].items()))
+        say(
+            "exploitability: "
+            + ", ".join(
+                f"{c} {v * 1e3:.3f} ms" if v is not None else f"{c} n/a"
+                for c, v in summary["exploitability_s"].items()
+            )
+        )
 
 
 def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
@@ -156,8 +171,10 @@ def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
     out = Path(args.out)
     stem = f"{args.game}_{Path(scenario.track_name).stem}"
     car_opts = SolverOptions(linear_solver=args.linear_solver)
-    say(f"scenario {scenario.name!r} on {scenario.track_name!r}, N = {scenario.mesh().n}, "
-        f"cars {', '.join(f'{c.name} (t0 {c.t_init:+.2f} s)' for c in scenario.cars)}")
+    say(
+        f"scenario {scenario.name!r} on {scenario.track_name!r}, N = {scenario.mesh().n}, "
+        f"cars {', '.join(f'{c.name} (t0 {c.t_init:+.2f} s)' for c in scenario.cars)}"
+    )
     if args.game == "single":
         from f1_marl.games.single import solve_single
 
@@ -165,15 +182,18 @@ def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
         solution = solve_single(scenario, car, options=replace(car_opts, verbose=not args.quiet))
         summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say))
         energy = solution.cars[car].energy_summary()
-        say(f"energy: fuel {energy['E_f'] / 1e6:.2f} MJ, battery {energy['dE_b'] / 1e6:+.3f} MJ, "
+        say(
+            f"energy: fuel {energy['E_f'] / 1e6:.2f} MJ, battery {energy['dE_b'] / 1e6:+.3f} MJ, "
             f"K2ES {energy['E_K2ES'] / 1e6:.2f} MJ; {summary['iterations']} iterations, "
-            f"IPOPT {summary['solve_s']:.2f} s, build {summary['build_s']:.2f} s")
+            f"IPOPT {summary['solve_s']:.2f} s, build {summary['build_s']:.2f} s"
+        )
         summary["energy_J"] = {car: energy}
         _print_result(summary, say)
         return summary
 
     game_opts = GameOptions(
-        verify=not args.no_verify, car_solver=car_opts,
+        verify=not args.no_verify,
+        car_solver=car_opts,
         game_solver=replace(GameOptions().game_solver, linear_solver=args.linear_solver),
     )
     if args.eps:
@@ -192,14 +212,18 @@ def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
     elif args.game == "stackelberg":
         from f1_marl.games.stackelberg import solve_stackelberg
 
-        solution = solve_stackelberg(scenario, args.leader or scenario.cars[0].name,
-                                     options=game_opts, progress=say, raise_on_failure=False)
+        solution = solve_stackelberg(
+            scenario,
+            args.leader or scenario.cars[0].name,
+            options=game_opts,
+            progress=say,
+            raise_on_failure=False,
+        )
         stem += f"_{solution.meta['leader']}"
     else:
         from f1_marl.games.refine import solve_refined
 
-        refined = solve_refined(scenario, options=game_opts, progress=say,
-                                raise_on_failure=False)
+        refined = solve_refined(scenario, options=game_opts, progress=say, raise_on_failure=False)
         games = []
         for kind, leader, sol in refined.games():
             part = f"{stem}_{kind}" + (f"_{leader}" if leader else "")
@@ -208,9 +232,11 @@ def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
         summary = dict(games[0])
         summary.update(game="refined", games=games, converged=all(g["converged"] for g in games))
         if refined.classification is not None:
-            summary["taxonomy"] = {"case": refined.classification.case,
-                                   "equilibrium": refined.classification.equilibrium,
-                                   "explanation": refined.classification.explanation}
+            summary["taxonomy"] = {
+                "case": refined.classification.case,
+                "equilibrium": refined.classification.equilibrium,
+                "explanation": refined.classification.explanation,
+            }
             say(f"taxonomy: {refined.classification.case} ({refined.classification.explanation})")
         return summary
     summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say))
@@ -226,9 +252,11 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
     solution = Solution.load(args.solution)
     report = replay_solution(solution)
     if not args.json:
-        print(f"replayed {args.solution}: lap time error {report['lap_time_error_s'] * 1e3:.4f} ms"
-              f", max |v| error {report['max_abs_v_error']:.2e} m/s, "
-              f"projections {report['projections']}")
+        print(
+            f"replayed {args.solution}: lap time error {report['lap_time_error_s'] * 1e3:.4f} ms"
+            f", max |v| error {report['max_abs_v_error']:.2e} m/s, "
+            f"projections {report['projections']}"
+        )
     return report
 
 

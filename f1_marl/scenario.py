@@ -52,7 +52,14 @@ _START_MODES = ("flying", "fixed")
 _RANGE_FIELDS = ("t_init_range", "y_init_range", "E_b0_range")
 _CAR_KEYS = {"name", "preset", "t_init", "y_init", "v_init", "phi_init", *_RANGE_FIELDS}
 _SCENARIO_KEYS = {
-    "name", "description", "track", "mesh_n", "mesh_refinement", "wake", "collision", "start",
+    "name",
+    "description",
+    "track",
+    "mesh_n",
+    "mesh_refinement",
+    "wake",
+    "collision",
+    "start",
 }
 
 
@@ -246,7 +253,9 @@ def _read_scenario_file(path: Path) -> Scenario:
     return parse_scenario(data, str(path))
 
 
-def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO, **changes: Any) -> Scenario:
+def load_scenario(
+    name_or_path: str | Path | Scenario = DEFAULT_SCENARIO, **changes: Any
+) -> Scenario:
     """A scenario by name (``envs/<name>.toml``) or path, with top-level fields changed.
 
     ``changes`` may hold Scenario fields (``track_name``, ``mesh_n``, ``wake``, ...); the
@@ -276,7 +285,9 @@ def load_scenario(name_or_path: str | Path | Scenario = DEFAULT_SCENARIO, **chan
     allowed = {f.name for f in dataclasses.fields(Scenario)} - {"_cache", "cars", "source"}
     unknown = sorted(set(changes) - allowed)
     if unknown:
-        raise ScenarioError(f"{scenario.source}: cannot override {unknown}; allowed: {sorted(allowed)}")
+        raise ScenarioError(
+            f"{scenario.source}: cannot override {unknown}; allowed: {sorted(allowed)}"
+        )
     return scenario.replace(**changes) if changes else scenario
 
 
@@ -285,18 +296,27 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     cars = []
     for c in scenario.cars:
         entry = {
-            "name": c.name, "params": c.params.as_dict(), "t_init": c.t_init,
-            "y_init": c.y_init, "v_init": c.v_init, "phi_init": c.phi_init,
+            "name": c.name,
+            "params": c.params.as_dict(),
+            "t_init": c.t_init,
+            "y_init": c.y_init,
+            "v_init": c.v_init,
+            "phi_init": c.phi_init,
         }
         for key in _RANGE_FIELDS:
             value = getattr(c, key)
             entry[key] = list(value) if value is not None else None
         cars.append(entry)
     return {
-        "name": scenario.name, "description": scenario.description,
-        "track_name": scenario.track_name, "mesh_n": scenario.mesh_n,
-        "mesh_refinement": scenario.mesh_refinement, "wake": scenario.wake,
-        "collision": scenario.collision, "start": scenario.start, "source": scenario.source,
+        "name": scenario.name,
+        "description": scenario.description,
+        "track_name": scenario.track_name,
+        "mesh_n": scenario.mesh_n,
+        "mesh_refinement": scenario.mesh_refinement,
+        "wake": scenario.wake,
+        "collision": scenario.collision,
+        "start": scenario.start,
+        "source": scenario.source,
         "cars": cars,
     }
 
@@ -309,14 +329,26 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     cars = []
     for entry in data["cars"]:
         ranges = {k: tuple(entry[k]) if entry.get(k) is not None else None for k in _RANGE_FIELDS}
-        cars.append(CarSpec(
-            name=entry["name"], params=_build(entry["params"], source=f"{source}: {entry['name']}"),
-            t_init=entry["t_init"], y_init=entry["y_init"], v_init=entry["v_init"],
-            phi_init=entry["phi_init"], **ranges,
-        ))
+        cars.append(
+            CarSpec(
+                name=entry["name"],
+                params=_build(entry["params"], source=f"{source}: {entry['name']}"),
+                t_init=entry["t_init"],
+                y_init=entry["y_init"],
+                v_init=entry["v_init"],
+                phi_init=entry["phi_init"],
+                **ranges,
+            )
+        )
     return Scenario(
-        name=data["name"], description=data.get("description", ""), cars=tuple(cars),
-        track_name=data["track_name"], mesh_n=data["mesh_n"],
-        mesh_refinement=data["mesh_refinement"], wake=data["wake"],
-        collision=data["collision"], start=data["start"], source=source,
+        name=data["name"],
+        description=data.get("description", ""),
+        cars=tuple(cars),
+        track_name=data["track_name"],
+        mesh_n=data["mesh_n"],
+        mesh_refinement=data["mesh_refinement"],
+        wake=data["wake"],
+        collision=data["collision"],
+        start=data["start"],
+        source=source,
     )

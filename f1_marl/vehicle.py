@@ -94,23 +94,55 @@ _FIELDS = {f.name: f for f in fields(VehicleParams)}
 
 # Sign rules: ">0", ">=0", "<0" or None (any finite value).
 _SIGN: dict[str, str | None] = {
-    "m": ">0", "g": ">0", "c_d1": ">=0", "c_d2": ">=0", "c_roll": ">=0",
-    "eta_e": ">0", "P_e0": ">=0", "P_f_max": ">0", "E_f_max": ">0", "a_g": "<=0",
-    "P_kdc_min": "<=0", "P_kdc_max": ">=0", "P_k_abs_max": ">0", "a_k": ">=0", "a_b": ">=0",
-    "P_aux": ">=0", "E_b_max": ">0", "E_b0": ">=0", "dE_b_target": None, "E_K2ES_max": ">=0",
-    "P_brk_max": ">0", "a_lat_min": "<0", "a_lat_max": ">0",
-    "alpha2": ">=0", "alpha1": None, "alpha0": ">0",
-    "beta_acc2": ">=0", "beta_acc1": None, "beta_acc0": ">0",
-    "beta_dec2": ">=0", "beta_dec1": None, "beta_dec0": ">0",
-    "w_car": ">0", "y_gap_min": ">0", "t_gap_min": ">0",
-    "v_min": ">0", "phi_max": ">0", "abs_eps": ">0",
+    "m": ">0",
+    "g": ">0",
+    "c_d1": ">=0",
+    "c_d2": ">=0",
+    "c_roll": ">=0",
+    "eta_e": ">0",
+    "P_e0": ">=0",
+    "P_f_max": ">0",
+    "E_f_max": ">0",
+    "a_g": "<=0",
+    "P_kdc_min": "<=0",
+    "P_kdc_max": ">=0",
+    "P_k_abs_max": ">0",
+    "a_k": ">=0",
+    "a_b": ">=0",
+    "P_aux": ">=0",
+    "E_b_max": ">0",
+    "E_b0": ">=0",
+    "dE_b_target": None,
+    "E_K2ES_max": ">=0",
+    "P_brk_max": ">0",
+    "a_lat_min": "<0",
+    "a_lat_max": ">0",
+    "alpha2": ">=0",
+    "alpha1": None,
+    "alpha0": ">0",
+    "beta_acc2": ">=0",
+    "beta_acc1": None,
+    "beta_acc0": ">0",
+    "beta_dec2": ">=0",
+    "beta_dec1": None,
+    "beta_dec0": ">0",
+    "w_car": ">0",
+    "y_gap_min": ">0",
+    "t_gap_min": ">0",
+    "v_min": ">0",
+    "phi_max": ">0",
+    "abs_eps": ">0",
 }
 _SIGN_TEXT = {">0": "> 0", ">=0": ">= 0", "<0": "< 0", "<=0": "<= 0"}
 
 
 def _sign_ok(value: float, rule: str | None) -> bool:
     return {
-        None: True, ">0": value > 0, ">=0": value >= 0, "<0": value < 0, "<=0": value <= 0,
+        None: True,
+        ">0": value > 0,
+        ">=0": value >= 0,
+        "<0": value < 0,
+        "<=0": value <= 0,
     }[rule]
 
 
@@ -153,9 +185,7 @@ def _build(values: Mapping[str, Any], source: str) -> VehicleParams:
             clean[name] = value
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InvalidParameterError(
-                f"{source}: field '{name}' must be a number, got {value!r}"
-            )
+            raise InvalidParameterError(f"{source}: field '{name}' must be a number, got {value!r}")
         clean[name] = float(value)
     obj = VehicleParams.__new__(VehicleParams)
     for name, value in clean.items():

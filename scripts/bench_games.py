@@ -28,22 +28,31 @@ from pathlib import Path
 
 import numpy as np
 
-from f1_marl.games.nash import GameOptions, solve_nash
+from f1_marl.games.nash import solve_nash
 from f1_marl.games.refine import solve_refined
 from f1_marl.games.stackelberg import solve_stackelberg
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario, load_scenario
 
-CASES = ("nash_B_behind", "nash_A_behind", "sg_A_behind_A_leads", "sg_B_behind_B_leads",
-         "refined_B_behind")
+CASES = (
+    "nash_B_behind",
+    "nash_A_behind",
+    "sg_A_behind_A_leads",
+    "sg_B_behind_B_leads",
+    "refined_B_behind",
+)
 
 
 def machine() -> str:
     """CPU model and core count."""
     try:
-        model = next(line.split(":", 1)[1].strip() for line in
-                     subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines()
-                     if line.startswith("Model name"))
+        model = next(
+            line.split(":", 1)[1].strip()
+            for line in subprocess.run(
+                ["lscpu"], capture_output=True, text=True
+            ).stdout.splitlines()
+            if line.startswith("Model name")
+        )
     except (StopIteration, OSError):
         model = platform.processor()
     return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
@@ -86,10 +95,15 @@ def situations(sol: Solution, behind: str, ahead: str) -> dict:
     out = {}
     for name, k in picks.items():
         if k is not None:
-            out[name] = {"s_m": float(mesh.s[k]), "v_kmh": float(v[k] * 3.6),
-                         "t_gap_s": float(t_gap[k]), "y_gap_m": float(y_gap[k]),
-                         "y_gap_car_widths": float(y_gap[k] / w_car),
-                         "C_x_int": float(c_x[k]), "C_z_int": float(c_z[k])}
+            out[name] = {
+                "s_m": float(mesh.s[k]),
+                "v_kmh": float(v[k] * 3.6),
+                "t_gap_s": float(t_gap[k]),
+                "y_gap_m": float(y_gap[k]),
+                "y_gap_car_widths": float(y_gap[k] / w_car),
+                "C_x_int": float(c_x[k]),
+                "C_z_int": float(c_z[k]),
+            }
     fast_straight = straight & (v > 60)
     out["summary"] = {
         "straights_mean_abs_y_gap_m": float(np.mean(np.abs(y_gap[fast_straight]))),
@@ -104,13 +118,21 @@ def record(sol: Solution) -> dict:
     """The numbers of one solved game."""
     st = sol.stats
     return {
-        "kind": sol.kind, "leader": sol.meta.get("leader"), "status": sol.status,
-        "converged": sol.converged, "lap_time_s": sol.lap_times(),
+        "kind": sol.kind,
+        "leader": sol.meta.get("leader"),
+        "status": sol.status,
+        "converged": sol.converged,
+        "lap_time_s": sol.lap_times(),
         "exploitability_s": sol.meta.get("exploitability_s"),
-        "n_var": st.get("n_var"), "n_con": st.get("n_con"), "build_s": st.get("build_s"),
-        "start_s": st.get("start_s"), "kkt_solve_s": st.get("solve_s"),
-        "kkt_iterations": st.get("iterations"), "total_s": st.get("total_s"),
-        "stages": sol.meta.get("stages"), "attempts": sol.meta.get("attempts"),
+        "n_var": st.get("n_var"),
+        "n_con": st.get("n_con"),
+        "build_s": st.get("build_s"),
+        "start_s": st.get("start_s"),
+        "kkt_solve_s": st.get("solve_s"),
+        "kkt_iterations": st.get("iterations"),
+        "total_s": st.get("total_s"),
+        "stages": sol.meta.get("stages"),
+        "attempts": sol.meta.get("attempts"),
     }
 
 
@@ -130,15 +152,20 @@ def run_case(case: str, track: str, n: int | None, gap: float, say) -> tuple[dic
     refined = solve_refined(sc, progress=say)
     games = [record(g) for _, _, g in refined.games()]
     nash_laps = games[0]["lap_time_s"]
-    rec = {"games": games, "leader_le_nash": {
-        g["leader"]: g["lap_time_s"][g["leader"]] <= nash_laps[g["leader"]] + 1e-6
-        for g in games[1:]},
-        "taxonomy": None if refined.classification is None else refined.classification.case}
+    rec = {
+        "games": games,
+        "leader_le_nash": {
+            g["leader"]: g["lap_time_s"][g["leader"]] <= nash_laps[g["leader"]] + 1e-6
+            for g in games[1:]
+        },
+        "taxonomy": None if refined.classification is None else refined.classification.case,
+    }
     return rec, [(f"{case}_{k}{'_' + ld if ld else ''}", g) for k, ld, g in refined.games()]
 
 
 def compare(out: Path) -> dict:
     """Symmetry checks between finished cases (max differences)."""
+
     def load(name):
         path = out / f"{name}.npz"
         return Solution.load(path) if path.exists() else None
@@ -149,13 +176,23 @@ def compare(out: Path) -> dict:
         gap_a = a.gap("B", "A")[0]
         gap_b = b.gap("B", "A")[0]
         checks["nash_mirror_max_gap_diff_s"] = float(np.max(np.abs(gap_a + gap_b)))
-        checks["nash_mirror_lap_diff_s"] = float(max(
-            abs(a.lap_times()["A"] - b.lap_times()["B"]), abs(a.lap_times()["B"] - b.lap_times()["A"])))
+        checks["nash_mirror_lap_diff_s"] = float(
+            max(
+                abs(a.lap_times()["A"] - b.lap_times()["B"]),
+                abs(a.lap_times()["B"] - b.lap_times()["A"]),
+            )
+        )
     a, b = load("sg_A_behind_A_leads"), load("sg_B_behind_B_leads")
     if a and b:
-        checks["sg_swap_max_gap_diff_s"] = float(np.max(np.abs(a.gap("A", "B")[0] - b.gap("B", "A")[0])))
-        checks["sg_swap_lap_diff_s"] = float(max(
-            abs(a.lap_times()["A"] - b.lap_times()["B"]), abs(a.lap_times()["B"] - b.lap_times()["A"])))
+        checks["sg_swap_max_gap_diff_s"] = float(
+            np.max(np.abs(a.gap("A", "B")[0] - b.gap("B", "A")[0]))
+        )
+        checks["sg_swap_lap_diff_s"] = float(
+            max(
+                abs(a.lap_times()["A"] - b.lap_times()["B"]),
+                abs(a.lap_times()["B"] - b.lap_times()["A"]),
+            )
+        )
     return checks
 
 
@@ -176,8 +213,11 @@ def main() -> None:
         for line in results_path.read_text().splitlines():
             row = json.loads(line)
             done[row["case"]] = row
-    print(f"# bench_games {time.strftime('%Y-%m-%d')} on {machine()}; track {args.track}, "
-          f"N {args.n or 'default'}, gap {args.gap} s; results in {out}", flush=True)
+    print(
+        f"# bench_games {time.strftime('%Y-%m-%d')} on {machine()}; track {args.track}, "
+        f"N {args.n or 'default'}, gap {args.gap} s; results in {out}",
+        flush=True,
+    )
     t_all = time.perf_counter()
     for case in args.cases:
         if case in done:
@@ -191,15 +231,25 @@ def main() -> None:
         rec, sols = run_case(case, args.track, args.n, args.gap, say)
         for name, sol in sols:
             sol.save(out / f"{name}.npz")
-        rec.update(case=case, wall_s=time.perf_counter() - t0, date=time.strftime("%Y-%m-%d"),
-                   machine=machine(), track=args.track, n=args.n, gap_s=args.gap)
+        rec.update(
+            case=case,
+            wall_s=time.perf_counter() - t0,
+            date=time.strftime("%Y-%m-%d"),
+            machine=machine(),
+            track=args.track,
+            n=args.n,
+            gap_s=args.gap,
+        )
         with results_path.open("a") as fh:
             fh.write(json.dumps(rec) + "\n")
         done[case] = rec
         print(f"# {case}: {rec.get('lap_time_s', '')} wall {rec['wall_s']:.1f} s", flush=True)
     checks = compare(out)
-    summary = {"cases": {c: done[c] for c in args.cases if c in done}, "checks": checks,
-               "wall_s": time.perf_counter() - t_all}
+    summary = {
+        "cases": {c: done[c] for c in args.cases if c in done},
+        "checks": checks,
+        "wall_s": time.perf_counter() - t_all,
+    }
     print("# checks:", json.dumps(checks), flush=True)
     if args.json:
         print(json.dumps(summary))

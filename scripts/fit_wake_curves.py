@@ -59,8 +59,12 @@ def fit(name: str) -> np.ndarray:
     best = None
     for seed in range(30):
         c0 = start * (1 + 0.3 * np.random.default_rng(seed).standard_normal(start.size))
-        res = minimize(objective, c0, method="Nelder-Mead",
-                       options={"maxiter": 20000, "xatol": 1e-10, "fatol": 1e-12})
+        res = minimize(
+            objective,
+            c0,
+            method="Nelder-Mead",
+            options={"maxiter": 20000, "xatol": 1e-10, "fatol": 1e-12},
+        )
         if best is None or res.fun < best.fun:
             best = res
     return best.x
@@ -72,7 +76,8 @@ def main() -> None:
         xs, ys = ANCHORS[name]
         form = longitudinal if name.endswith("LONG") else lateral
         err = form(coef, xs) - ys
-        print(f"{name} = {', '.join(f'{c:.6g}' for c in coef)}   max anchor error {np.max(np.abs(err)):.4f}")
+        values = ", ".join(f"{c:.6g}" for c in coef)
+        print(f"{name} = {values}   max anchor error {np.max(np.abs(err)):.4f}")
 
 
 if __name__ == "__main__":

@@ -63,7 +63,12 @@ def test_refined_stackelberg_leader_never_worse_than_nash(scenario, nash):
         assert sg.lap_times()[leader] <= nash_laps[leader] + 1e-6  # algorithm 1's bound
     assert refined.classification is not None
     assert refined.classification.case in (
-        "non-dominant", "dominant", "concurrent", "nonconcurrent", "stalemate")
+        "non-dominant",
+        "dominant",
+        "concurrent",
+        "nonconcurrent",
+        "stalemate",
+    )
     kinds = [(k, leader) for k, leader, _ in refined.games()]
     assert kinds == [("nash", None), ("stackelberg", "A"), ("stackelberg", "B")]
 

@@ -72,8 +72,7 @@ def test_save_load_round_trip(solo, tmp_path):
     np.testing.assert_array_equal(back.s, solo.s)
     for name, car in solo.cars.items():
         other = back.cars[name]
-        for field in ("states", "controls", "F_acc", "c_x_int", "c_z_int", "w", "lam_x",
-                      "lam_g"):
+        for field in ("states", "controls", "F_acc", "c_x_int", "c_z_int", "w", "lam_x", "lam_g"):
             np.testing.assert_array_equal(getattr(other, field), getattr(car, field))
     assert back.stats["iterations"] == solo.stats["iterations"]
 
@@ -97,8 +96,12 @@ def test_infeasible_energy_target_raises_with_status(scenario):
     with pytest.raises(SolverError) as info:
         solve_single(bad)
     err = info.value
-    assert err.status in ("Infeasible_Problem_Detected", "Restoration_Failed",
-                          "Maximum_Iterations_Exceeded", "Local_Infeasibility")
+    assert err.status in (
+        "Infeasible_Problem_Detected",
+        "Restoration_Failed",
+        "Maximum_Iterations_Exceeded",
+        "Local_Infeasibility",
+    )
     assert err.status in str(err)
     assert err.result is not None and err.result.x.size > 0  # last iterate kept
     assert err.solution is not None and not err.solution.converged
@@ -109,10 +112,14 @@ def test_kkt_conditions_hold_at_ipopt_solution(scenario):
     car, result = solver.solve()
     block = kkt_block(solver.problem)
     lam, mu = block.multipliers_from_ipopt(result.lam_x, result.lam_g)
-    check = ca.Function("kkt", [solver.problem.w, solver.problem.p, block.lam, block.mu],
-                        [block.stationarity, block.c, block.mu * block.c])
-    stationarity, c, comp = (np.array(v).ravel() for v in check(
-        result.x, solver.param_vector(), lam, mu))
+    check = ca.Function(
+        "kkt",
+        [solver.problem.w, solver.problem.p, block.lam, block.mu],
+        [block.stationarity, block.c, block.mu * block.c],
+    )
+    stationarity, c, comp = (
+        np.array(v).ravel() for v in check(result.x, solver.param_vector(), lam, mu)
+    )
     assert np.max(np.abs(stationarity)) < 1e-6
     assert np.max(c) < 1e-6 and np.min(mu) >= 0
     assert np.min(comp) > -1e-6
@@ -126,9 +133,14 @@ def test_best_response_slipstream_and_collision():
     alone (drag reduction), and never violates the collision ellipse."""
     scenario = load_scenario("default", track="speedway", mesh_n=100).with_car("B", t_init=0.3)
     alone = {n: solve_single(scenario, n) for n in ("A", "B")}
-    fixed = Solution(kind="fixed", scenario=scenario, s=alone["A"].s,
-                     cars={"A": alone["A"].cars["A"], "B": alone["B"].cars["B"]},
-                     converged=True, status="given")
+    fixed = Solution(
+        kind="fixed",
+        scenario=scenario,
+        s=alone["A"].s,
+        cars={"A": alone["A"].cars["A"], "B": alone["B"].cars["B"]},
+        converged=True,
+        status="given",
+    )
     br = best_response(scenario, "B", fixed)
     assert br.converged
     assert br.lap_times()["B"] < alone["B"].lap_times()["B"] - 0.3

@@ -29,9 +29,7 @@ _FUNCS = {
     "mguk_mech_power": (lambda o, pkdc: ph.mguk_mech_power(pkdc, P, o), [(-1.2e5, 1.2e5)]),
     "battery_power": (lambda o, pk: ph.battery_power(pk, P), [(-3e5, 3e5)]),
     "internal_battery_power": (lambda o, pk: ph.internal_battery_power(pk, P), [(-3e5, 3e5)]),
-    "aero_power": (
-        lambda o, v, a, c: ph.aero_power(v, a, c, P, o), [_V, (-60, 60), (0, 0.5)]
-    ),
+    "aero_power": (lambda o, v, a, c: ph.aero_power(v, a, c, P, o), [_V, (-60, 60), (0, 0.5)]),
     "rolling_power": (lambda o, v, th: ph.rolling_power(v, th, P, o), [_V, (-0.1, 0.1)]),
     "slope_power": (lambda o, v, th: ph.slope_power(v, th, P, o), [_V, (-0.1, 0.1)]),
     "external_power": (
@@ -65,7 +63,9 @@ _CONTROL_RANGES = [(0, 1.21e6), (-1.3e5, 1.3e5), (0, 5e6), (-1.2e5, 0), (-50, 50
 
 
 def _draw(data, ranges):
-    return [data.draw(st.floats(lo, hi, allow_nan=False, allow_infinity=False)) for lo, hi in ranges]
+    return [
+        data.draw(st.floats(lo, hi, allow_nan=False, allow_infinity=False)) for lo, hi in ranges
+    ]
 
 
 def _casadi_eval(fn, args):
@@ -102,7 +102,9 @@ def test_dynamics_numpy_and_casadi_agree(which, data):
     extra = (ds,) if which == "euler_step" else ()
     want = np.array(func(State(*x), Control(*u), *extra, gamma, theta, c_x, P, NP), dtype=float)
     xs, us = ca.SX.sym("x", 7), ca.SX.sym("u", 5)
-    sym = func(State(*ca.vertsplit(xs)), Control(*ca.vertsplit(us)), *extra, gamma, theta, c_x, P, CA)
+    sym = func(
+        State(*ca.vertsplit(xs)), Control(*ca.vertsplit(us)), *extra, gamma, theta, c_x, P, CA
+    )
     got = np.array(ca.Function("f", [xs, us], [ca.vertcat(*sym)])(x, u)).ravel()
     for w, g in zip(want, got, strict=True):
         assert _close(w, g), (which, x, u, want, got)

@@ -47,7 +47,7 @@ def test_bad_values_name_the_field(overrides, field):
 
 
 def test_bad_files(tmp_path):
-    good = (load_vehicle().as_dict())
+    good = load_vehicle().as_dict()
     path = tmp_path / "car.toml"
     lines = ["[vehicle]"] + [
         f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"' for k, v in good.items()

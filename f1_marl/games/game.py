@@ -26,9 +26,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from f1_marl.games.response import Progress
 from f1_marl.ocp.car_solver import make_car_solution
 from f1_marl.ocp.kkt import KKTBlock, kkt_block
-from f1_marl.ocp.solution import CarSolution
+from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
 from f1_marl.ocp.transcription import AgentProblem, build_agent_problem
 from f1_marl.scenario import Scenario
@@ -77,10 +78,15 @@ class GameNLP:
         t0 = time.perf_counter()
         names = scenario.car_names
         leaders = tuple(leaders)
-        followers = tuple(n for n in names if n not in leaders) if followers is None else tuple(followers)
-        if sorted(leaders + followers) != sorted(names) or len(set(leaders + followers)) != len(names):
-            raise ValueError(f"leaders {leaders} and followers {followers} must partition the "
-                             f"cars {names}")
+        followers = (
+            tuple(n for n in names if n not in leaders) if followers is None else tuple(followers)
+        )
+        if sorted(leaders + followers) != sorted(names) or len(set(leaders + followers)) != len(
+            names
+        ):
+            raise ValueError(
+                f"leaders {leaders} and followers {followers} must partition the cars {names}"
+            )
         if not followers:
             raise ValueError("a game needs at least one follower (a KKT block)")
         if leader_bound and len(leaders) != 1:
@@ -93,8 +99,13 @@ class GameNLP:
         mesh = scenario.mesh()
         self.problems: dict[str, AgentProblem] = {
             n: build_agent_problem(
-                mesh, scenario.car(n).params, name=n, others=[o for o in names if o != n],
-                wake=scenario.wake, collision=scenario.collision, start=scenario.start,
+                mesh,
+                scenario.car(n).params,
+                name=n,
+                others=[o for o in names if o != n],
+                wake=scenario.wake,
+                collision=scenario.collision,
+                start=scenario.start,
             )
             for n in names
         }
@@ -157,8 +168,16 @@ class GameNLP:
         self.layout = layout
         self.transcription_s = time.perf_counter() - t0
         self.nlp: CompiledNlp = compile_nlp(
-            self.z, self.p, objective, g_all, np.concatenate(lbz), np.concatenate(ubz),
-            np.concatenate(lbg), np.concatenate(ubg), self.options, name="game",
+            self.z,
+            self.p,
+            objective,
+            g_all,
+            np.concatenate(lbz),
+            np.concatenate(ubz),
+            np.concatenate(lbg),
+            np.concatenate(ubg),
+            self.options,
+            name="game",
         )
         self._node_values = ca.Function("nodes", [self.z, self.p], [q_expr])
 
@@ -172,8 +191,11 @@ class GameNLP:
         parts = []
         for n in self.names:
             spec = self.scenario.car(n)
-            parts.append(self.problems[n].param_values(
-                spec.t_init, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init))
+            parts.append(
+                self.problems[n].param_values(
+                    spec.t_init, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
+                )
+            )
         return np.concatenate(parts + [[eps, leader_bound]])
 
     def pack(self, cars: dict[str, CarSolution], *, with_multipliers: bool = True) -> np.ndarray:
@@ -193,8 +215,11 @@ class GameNLP:
             z[var[f"w_{n}"].slice] = np.clip(w, pr.lbw, pr.ubw)
         for n in self.followers:
             car, b = cars[n], self.blocks[n]
-            if with_multipliers and car.lam_x is not None and car.lam_g is not None and (
-                car.lam_x.shape == b.problem.w.shape[:1]
+            if (
+                with_multipliers
+                and car.lam_x is not None
+                and car.lam_g is not None
+                and (car.lam_x.shape == b.problem.w.shape[:1])
             ):
                 lam, mu = b.multipliers_from_ipopt(car.lam_x, car.lam_g)
                 z[var[f"lam_{n}"].slice] = lam
@@ -202,12 +227,18 @@ class GameNLP:
         return z
 
     def solve(
-        self, z0: np.ndarray, eps: float, *, leader_bound: float = np.inf,
-        lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None,
+        self,
+        z0: np.ndarray,
+        eps: float,
+        *,
+        leader_bound: float = np.inf,
+        lam_x0: np.ndarray | None = None,
+        lam_g0: np.ndarray | None = None,
     ) -> NlpResult:
         """One IPOPT solve of the outer NLP at relaxation ``eps``."""
-        return run_nlp(self.nlp, z0, self.param_vector(eps, leader_bound),
-                       lam_x0=lam_x0, lam_g0=lam_g0)
+        return run_nlp(
+            self.nlp, z0, self.param_vector(eps, leader_bound), lam_x0=lam_x0, lam_g0=lam_g0
+        )
 
     def cars(self, z: np.ndarray, eps: float = 0.0) -> dict[str, CarSolution]:
         """Every car's solution at outer point z (followers carry their multipliers in
@@ -219,12 +250,13 @@ class GameNLP:
         for n in self.names:
             pr = self.problems[n]
             n_p, n_q = int(pr.p.shape[0]), int(pr.q.shape[0])
-            p_n = p_all[p_offset: p_offset + n_p]
-            q_n = q_all[offset: offset + n_q]
+            p_n = p_all[p_offset : p_offset + n_p]
+            q_n = q_all[offset : offset + n_q]
             lam_x = lam_g = None
             if n in self.blocks:
                 lam_x, lam_g = self.blocks[n].multipliers_to_ipopt(
-                    z[var[f"lam_{n}"].slice], z[var[f"mu_{n}"].slice])
+                    z[var[f"lam_{n}"].slice], z[var[f"mu_{n}"].slice]
+                )
             out[n] = make_car_solution(pr, z[var[f"w_{n}"].slice], p_n, q_n, lam_x, lam_g)
             offset += n_q
             p_offset += n_p
@@ -238,3 +270,66 @@ class GameNLP:
             lo, hi = self.nlp.lbg[seg.slice], self.nlp.ubg[seg.slice]
             out[name] = float(np.max(np.maximum(lo - g, 0) + np.maximum(g - hi, 0), initial=0.0))
         return out
+
+
+def run_stages(
+    game: GameNLP,
+    start: dict[str, CarSolution],
+    eps_schedule: Sequence[float],
+    *,
+    leader_bound: float = np.inf,
+    progress: Progress | None = None,
+) -> tuple[dict[str, CarSolution], list[dict], object]:
+    """Solve the game NLP stage by stage from ``start``. Returns the cars at the last
+    stage, one stats row per stage, and the last IPOPT result."""
+    z = game.pack(start)
+    lam_x = lam_g = None
+    stages, result = [], None
+    for eps in eps_schedule:
+        result = game.solve(z, eps, leader_bound=leader_bound, lam_x0=lam_x, lam_g0=lam_g)
+        cars = game.cars(result.x, eps)
+        row = {
+            "eps": eps,
+            "status": result.status,
+            "iterations": result.iterations,
+            "solve_s": result.solve_s,
+            "lap_time_s": {n: c.lap_time for n, c in cars.items()},
+            "max_residual": max(game.residuals(result).values()),
+        }
+        stages.append(row)
+        if progress:
+            laps = ", ".join(f"{n} {t:.4f}" for n, t in row["lap_time_s"].items())
+            progress(
+                f"KKT stage eps={eps:g}: {result.status}, {result.iterations} it, "
+                f"{result.solve_s:.1f} s; laps {laps}"
+            )
+        if not result.success:
+            break
+        z, lam_x, lam_g = result.x, result.lam_x, result.lam_g
+    return game.cars(result.x, eps_schedule[-1]), stages, result
+
+
+def game_solution(
+    kind: str, scenario: Scenario, game: GameNLP, cars: dict, result, stages: list, meta: dict
+) -> Solution:
+    """A Solution of a game from its last stage (statistics and metadata filled in)."""
+    return Solution(
+        kind=kind,
+        scenario=scenario,
+        s=scenario.mesh().s,
+        cars=cars,
+        converged=bool(result.success),
+        status=result.status,
+        stats={
+            "status": result.status,
+            "n_var": game.nlp.n_var,
+            "n_con": game.nlp.n_con,
+            "ipopt": result.stats,
+        },
+        meta={
+            **meta,
+            "stages": stages,
+            "leaders": list(game.leaders),
+            "followers": list(game.followers),
+        },
+    )

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from f1_marl.games.response import Progress, ResponseSolvers
 from f1_marl.ocp.solution import CarSolution, Solution
-from f1_marl.ocp.solver import SolverError, SolverOptions
+from f1_marl.ocp.solver import SolverOptions
 from f1_marl.scenario import Scenario
 
 
@@ -41,17 +41,31 @@ def best_response_sweep(
         if sol is None:
             all_ok = False
             if history is not None:
-                history.append({"sweep": sweep, "car": car, "converged": False,
-                                "attempts": [a.as_dict() for a in attempts]})
+                history.append(
+                    {
+                        "sweep": sweep,
+                        "car": car,
+                        "converged": False,
+                        "attempts": [a.as_dict() for a in attempts],
+                    }
+                )
             continue
         change = sol.lap_time - current[car].lap_time
         worst = max(worst, abs(change))
         if history is not None:
-            history.append({"sweep": sweep, "car": car, "lap_time_s": sol.lap_time,
-                            "change_s": change, "converged": True,
-                            "attempts": [a.as_dict() for a in attempts]})
-        solvers._say(f"sweep {sweep} {car}: lap {sol.lap_time:.4f} s "
-                     f"(change {change * 1e3:+.2f} ms)")
+            history.append(
+                {
+                    "sweep": sweep,
+                    "car": car,
+                    "lap_time_s": sol.lap_time,
+                    "change_s": change,
+                    "converged": True,
+                    "attempts": [a.as_dict() for a in attempts],
+                }
+            )
+        solvers._say(
+            f"sweep {sweep} {car}: lap {sol.lap_time:.4f} s (change {change * 1e3:+.2f} ms)"
+        )
         current[car] = sol
     return current, worst, all_ok
 
@@ -79,24 +93,34 @@ def iterated_best_response(
     ``meta["history"]`` holds one row per response (sweep, car, lap, change, attempts).
     """
     solvers = solvers or ResponseSolvers(scenario, options or SolverOptions(), progress)
-    current = dict(start) if start is not None else {
-        n: solvers.solo(n) for n in scenario.car_names}
+    current = dict(start) if start is not None else {n: solvers.solo(n) for n in scenario.car_names}
     history: list[dict] = []
     converged, status = False, "max_sweeps"
     for sweep in range(1, max_sweeps + 1):
         current, worst, all_ok = best_response_sweep(
-            solvers, current, sweep=sweep,
+            solvers,
+            current,
+            sweep=sweep,
             starts=first_starts if sweep == 1 and start is None else starts,
-            restarts=restarts, history=history)
+            restarts=restarts,
+            history=history,
+        )
         if not all_ok:
             status = "response_failed"
         elif sweep > 1 and worst <= tol:
             converged, status = True, "fixed_point"
             break
     return Solution(
-        kind="ibr", scenario=scenario, s=scenario.mesh().s, cars=current,
-        converged=converged, status=status,
-        stats={"sweeps": sweep, "build_s": solvers.build_s,
-               "iterations": sum(a["iterations"] for h in history for a in h["attempts"])},
+        kind="ibr",
+        scenario=scenario,
+        s=scenario.mesh().s,
+        cars=current,
+        converged=converged,
+        status=status,
+        stats={
+            "sweeps": sweep,
+            "build_s": solvers.build_s,
+            "iterations": sum(a["iterations"] for h in history for a in h["attempts"]),
+        },
         meta={"history": history, "tol_s": tol},
     )

@@ -20,11 +20,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
-import numpy as np
-
-from f1_marl.games.game import GameNLP
+from f1_marl.games.game import GameNLP, game_solution, run_stages
 from f1_marl.games.ibr import iterated_best_response
 from f1_marl.games.response import THOROUGH_STARTS, Progress, ResponseSolvers
 from f1_marl.games.verify import verify_equilibrium
@@ -48,39 +46,12 @@ class GameOptions:
     repairs: int = 2  # at most this many repaired re-solves
     # The outer NLP is a relaxed MPCC: its overall error stalls near 1e-9, so it stops at
     # 1e-8 (the constraint violation, which the replay needs small, stays at 1e-10).
-    game_solver: SolverOptions = field(default_factory=lambda: SolverOptions(
-        warm_start=True, mu_init=1e-6, max_iter=1000, tol=1e-8, acceptable_tol=1e-6))
+    game_solver: SolverOptions = field(
+        default_factory=lambda: SolverOptions(
+            warm_start=True, mu_init=1e-6, max_iter=1000, tol=1e-8, acceptable_tol=1e-6
+        )
+    )
     car_solver: SolverOptions = field(default_factory=SolverOptions)
-
-
-def run_stages(
-    game: GameNLP,
-    start: dict[str, CarSolution],
-    eps_schedule: Sequence[float],
-    *,
-    leader_bound: float = np.inf,
-    progress: Progress | None = None,
-) -> tuple[dict[str, CarSolution], list[dict], object]:
-    """Solve the game NLP stage by stage from ``start``. Returns the cars at the last
-    stage, one stats row per stage, and the last IPOPT result."""
-    z = game.pack(start)
-    lam_x = lam_g = None
-    stages, result = [], None
-    for eps in eps_schedule:
-        result = game.solve(z, eps, leader_bound=leader_bound, lam_x0=lam_x, lam_g0=lam_g)
-        cars = game.cars(result.x, eps)
-        row = {"eps": eps, "status": result.status, "iterations": result.iterations,
-               "solve_s": result.solve_s, "lap_time_s": {n: c.lap_time for n, c in cars.items()},
-               "max_residual": max(game.residuals(result).values())}
-        stages.append(row)
-        if progress:
-            laps = ", ".join(f"{n} {t:.4f}" for n, t in row["lap_time_s"].items())
-            progress(f"KKT stage eps={eps:g}: {result.status}, {result.iterations} it, "
-                     f"{result.solve_s:.1f} s; laps {laps}")
-        if not result.success:
-            break
-        z, lam_x, lam_g = result.x, result.lam_x, result.lam_g
-    return game.cars(result.x, eps_schedule[-1]), stages, result
 
 
 def solve_nash(
@@ -108,8 +79,13 @@ def solve_nash(
     meta: dict = {}
     if start is None:
         ibr = iterated_best_response(
-            scenario, max_sweeps=options.start_sweeps, solvers=solvers,
-            first_starts=options.start_first, starts=options.start_later, restarts=0)
+            scenario,
+            max_sweeps=options.start_sweeps,
+            solvers=solvers,
+            first_starts=options.start_first,
+            starts=options.start_later,
+            restarts=0,
+        )
         start = ibr.cars
         meta["start"] = {"ibr_status": ibr.status, "history": ibr.meta["history"]}
     start_s = time.perf_counter() - t0
@@ -118,52 +94,50 @@ def solve_nash(
     attempts = []
     for attempt in range(options.repairs + 1):
         cars, stages, result = run_stages(game, start, options.eps_schedule, progress=progress)
-        solution = _solution("nash", scenario, game, cars, result, stages, meta)
+        solution = game_solution("nash", scenario, game, cars, result, stages, meta)
         attempts.append({"stages": stages})
         if not result.success or not options.verify:
             break
-        report, responses = verify_equilibrium(solution, solvers=solvers,
-                                               starts=options.verify_starts,
-                                               restarts=options.restarts)
+        report, responses = verify_equilibrium(
+            solution, solvers=solvers, starts=options.verify_starts, restarts=options.restarts
+        )
         attempts[-1]["exploitability_s"] = solution.meta["exploitability_s"]
         if progress:
-            progress("exploitability: " + ", ".join(
-                f"{c} {r['exploitability_s'] * 1e3:.3f} ms" if r["exploitability_s"] is not None
-                else f"{c} n/a" for c, r in report.items()))
-        bad = [c for c, r in report.items()
-               if r["exploitability_s"] is not None and r["exploitability_s"] > options.exploit_tol]
+            progress(
+                "exploitability: "
+                + ", ".join(
+                    f"{c} {r['exploitability_s'] * 1e3:.3f} ms"
+                    if r["exploitability_s"] is not None
+                    else f"{c} n/a"
+                    for c, r in report.items()
+                )
+            )
+        bad = [
+            c
+            for c, r in report.items()
+            if r["exploitability_s"] is not None and r["exploitability_s"] > options.exploit_tol
+        ]
         if not bad or attempt == options.repairs:
             break
         start = {**cars, **{c: responses[c] for c in bad}}
         if progress:
-            progress(f"repair {attempt + 1}: restarting the KKT solve with the best "
-                     f"responses of {bad}")
+            progress(
+                f"repair {attempt + 1}: restarting the KKT solve with the best responses of {bad}"
+            )
     solution.meta["attempts"] = attempts
     solution.stats.update(
-        build_s=game.build_s + solvers.build_s, start_s=start_s,
+        build_s=game.build_s + solvers.build_s,
+        start_s=start_s,
         total_s=time.perf_counter() - t0,
         iterations=sum(s["iterations"] for a in attempts for s in a["stages"]),
         solve_s=sum(s["solve_s"] for a in attempts for s in a["stages"]),
     )
     if raise_on_failure and not result.success:
-        raise SolverError(f"Nash game: IPOPT did not converge (status {result.status}); the "
-                          "last iterate is kept in error.solution", result.status, result,
-                          solution)
+        raise SolverError(
+            f"Nash game: IPOPT did not converge (status {result.status}); the "
+            "last iterate is kept in error.solution",
+            result.status,
+            result,
+            solution,
+        )
     return solution
-
-
-def _solution(kind: str, scenario: Scenario, game: GameNLP, cars: dict, result, stages: list,
-              meta: dict) -> Solution:
-    return Solution(
-        kind=kind, scenario=scenario, s=scenario.mesh().s, cars=cars,
-        converged=bool(result.success), status=result.status,
-        stats={"status": result.status, "n_var": game.nlp.n_var, "n_con": game.nlp.n_con,
-               "ipopt": result.stats},
-        meta={**meta, "stages": stages, "leaders": list(game.leaders),
-              "followers": list(game.followers)},
-    )
-
-
-def with_schedule(options: GameOptions, *eps: float) -> GameOptions:
-    """Copy of ``options`` with another eps schedule."""
-    return replace(options, eps_schedule=tuple(eps))

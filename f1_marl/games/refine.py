@@ -31,7 +31,8 @@ class RefinedSet:
     def games(self) -> list[tuple[str, str | None, Solution]]:
         """(game kind, leader, solution) for every game of the set, Nash first."""
         return [("nash", None, self.nash)] + [
-            ("stackelberg", leader, sol) for leader, sol in self.stackelberg.items()]
+            ("stackelberg", leader, sol) for leader, sol in self.stackelberg.items()
+        ]
 
 
 def solve_refined(
@@ -48,26 +49,40 @@ def solve_refined(
     options = options or GameOptions()
     solvers = ResponseSolvers(scenario, options.car_solver, progress)
     if nash is None:
-        nash = solve_nash(scenario, options=options, solvers=solvers, progress=progress,
-                          raise_on_failure=raise_on_failure)
+        nash = solve_nash(
+            scenario,
+            options=options,
+            solvers=solvers,
+            progress=progress,
+            raise_on_failure=raise_on_failure,
+        )
     nash_laps = nash.lap_times()
     out = {}
     for leader in leaders or scenario.car_names:
         if progress:
-            progress(f"refined Stackelberg, leader {leader}: J_{leader} <= "
-                     f"{nash_laps[leader]:.4f} s (its Nash lap)")
+            progress(
+                f"refined Stackelberg, leader {leader}: J_{leader} <= "
+                f"{nash_laps[leader]:.4f} s (its Nash lap)"
+            )
         out[leader] = solve_stackelberg(
-            scenario, leader, leader_bound=nash_laps[leader], options=options,
-            start=nash.cars, solvers=solvers, progress=progress,
+            scenario,
+            leader,
+            leader_bound=nash_laps[leader],
+            options=options,
+            start=nash.cars,
+            solvers=solvers,
+            progress=progress,
             raise_on_failure=raise_on_failure,
         )
     classification = None
     names = scenario.car_names
     if len(names) == 2 and set(out) == set(names):
         a, b = names
-        classification = classify(GameCosts(
-            nash=(nash_laps[a], nash_laps[b]),
-            a_leads=(out[a].lap_times()[a], out[a].lap_times()[b]),
-            b_leads=(out[b].lap_times()[a], out[b].lap_times()[b]),
-        ))
+        classification = classify(
+            GameCosts(
+                nash=(nash_laps[a], nash_laps[b]),
+                a_leads=(out[a].lap_times()[a], out[a].lap_times()[b]),
+                b_leads=(out[b].lap_times()[a], out[b].lap_times()[b]),
+            )
+        )
     return RefinedSet(nash=nash, stackelberg=out, classification=classification)

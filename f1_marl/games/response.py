@@ -49,8 +49,13 @@ class Attempt:
 
     def as_dict(self) -> dict:
         """Plain-data form for reports."""
-        return dict(start=self.start, lap_s=self.lap_s, status=self.status,
-                    iterations=self.iterations, converged=self.converged)
+        return dict(
+            start=self.start,
+            lap_s=self.lap_s,
+            status=self.status,
+            iterations=self.iterations,
+            converged=self.converged,
+        )
 
 
 @dataclass
@@ -80,8 +85,9 @@ class ResponseSolvers:
             sol, res = self._solo_solver[car].solve()
             self._say(f"solo lap {car}: {sol.lap_time:.4f} s ({res.iterations} it, {res.status})")
             if not res.success:
-                raise SolverError(f"solo lap of {car!r} did not converge ({res.status})",
-                                  res.status, res)
+                raise SolverError(
+                    f"solo lap of {car!r} did not converge ({res.status})", res.status, res
+                )
             self._solo[car] = sol
         return self._solo[car]
 
@@ -112,8 +118,10 @@ class ResponseSolvers:
             nonlocal best
             sol, res = solver.solve(others=others, start=point)
             attempts.append(Attempt(label, sol.lap_time, res.status, res.iterations, res.success))
-            self._say(f"  best response {car} from {label}: {sol.lap_time:.4f} s "
-                      f"({res.iterations} it, {res.status})")
+            self._say(
+                f"  best response {car} from {label}: {sol.lap_time:.4f} s "
+                f"({res.iterations} it, {res.status})"
+            )
             if res.success and (best is None or sol.lap_time < best[0].lap_time):
                 best = (sol, res)
 
@@ -147,8 +155,10 @@ def _parse_start(kind: str) -> tuple[str, float]:
     """("base", lateral shift [m]) of a start kind such as ``solo:+1.0``."""
     base, _, shift = kind.partition(":")
     if base not in START_KINDS or (shift and base == "multipliers"):
-        raise ValueError(f"unknown start {kind!r}; known: {START_KINDS}, optionally "
-                         "'primal:<metres>' or 'solo:<metres>'")
+        raise ValueError(
+            f"unknown start {kind!r}; known: {START_KINDS}, optionally "
+            "'primal:<metres>' or 'solo:<metres>'"
+        )
     try:
         return base, float(shift) if shift else 0.0
     except ValueError:

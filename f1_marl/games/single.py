@@ -15,8 +15,12 @@ from f1_marl.scenario import Scenario, load_scenario
 
 def _stats(solver: CarSolver, result) -> dict:
     return {
-        "status": result.status, "iterations": result.iterations, "solve_s": result.solve_s,
-        "build_s": solver.build_s, "n_var": solver.nlp.n_var, "n_con": solver.nlp.n_con,
+        "status": result.status,
+        "iterations": result.iterations,
+        "solve_s": result.solve_s,
+        "build_s": solver.build_s,
+        "n_var": solver.nlp.n_var,
+        "n_con": solver.nlp.n_con,
         "ipopt": result.stats,
     }
 
@@ -36,18 +40,23 @@ def solve_single(
     they fit this problem). Raises :class:`~f1_marl.ocp.solver.SolverError` with IPOPT's
     status and the last iterate (``error.solution``) unless ``raise_on_failure=False``.
     """
-    scenario = load_scenario(scenario or "default") if not isinstance(scenario, Scenario) else scenario
+    scenario = (
+        load_scenario(scenario or "default") if not isinstance(scenario, Scenario) else scenario
+    )
     car = car or scenario.cars[0].name
     solver = solver or CarSolver(scenario, car, options=options)
     car_sol, result = solver.solve(start=_start(solver, guess, car))
     solution = Solution(
-        kind="single", scenario=scenario.replace(cars=(scenario.car(car),)), s=solver.mesh.s,
-        cars={car: car_sol}, converged=result.success, status=result.status,
+        kind="single",
+        scenario=scenario.replace(cars=(scenario.car(car),)),
+        s=solver.mesh.s,
+        cars={car: car_sol},
+        converged=result.success,
+        status=result.status,
         stats=_stats(solver, result),
     )
     if raise_on_failure:
-        raise_if_failed(result, f"single-car solve of {car!r} on {scenario.track_name!r}",
-                        solution)
+        raise_if_failed(result, f"single-car solve of {car!r} on {scenario.track_name!r}", solution)
     return solution
 
 
@@ -74,8 +83,13 @@ def best_response(
     if isinstance(fixed, Solution):
         cars.update({name: fixed.cars[name] for name in others})
     solution = Solution(
-        kind="best_response", scenario=scenario, s=solver.mesh.s, cars=cars,
-        converged=result.success, status=result.status, stats=_stats(solver, result),
+        kind="best_response",
+        scenario=scenario,
+        s=solver.mesh.s,
+        cars=cars,
+        converged=result.success,
+        status=result.status,
+        stats=_stats(solver, result),
         meta={"responder": car},
     )
     if raise_on_failure:

@@ -16,9 +16,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from f1_marl.games.game import GameNLP
+from f1_marl.games.game import GameNLP, game_solution, run_stages
 from f1_marl.games.ibr import iterated_best_response
-from f1_marl.games.nash import GameOptions, _solution, run_stages
+from f1_marl.games.nash import GameOptions
 from f1_marl.games.response import Progress, ResponseSolvers
 from f1_marl.games.verify import verify_equilibrium
 from f1_marl.ocp.solution import CarSolution, Solution
@@ -49,45 +49,70 @@ def solve_stackelberg(
     """
     options = options or GameOptions()
     scenario.car(leader)
-    followers = tuple(followers) if followers is not None else tuple(
-        n for n in scenario.car_names if n != leader)
+    followers = (
+        tuple(followers)
+        if followers is not None
+        else tuple(n for n in scenario.car_names if n != leader)
+    )
     t0 = time.perf_counter()
     solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress)
     meta: dict = {"leader": leader}
     if start is None:
         ibr = iterated_best_response(
-            scenario, max_sweeps=options.start_sweeps, solvers=solvers,
-            first_starts=options.start_first, starts=options.start_later, restarts=0)
+            scenario,
+            max_sweeps=options.start_sweeps,
+            solvers=solvers,
+            first_starts=options.start_first,
+            starts=options.start_later,
+            restarts=0,
+        )
         start = ibr.cars
         meta["start"] = {"ibr_status": ibr.status, "history": ibr.meta["history"]}
     start_s = time.perf_counter() - t0
     if game is None:
-        game = GameNLP(scenario, leaders=(leader,), followers=followers,
-                       leader_bound=leader_bound is not None, options=options.game_solver)
+        game = GameNLP(
+            scenario,
+            leaders=(leader,),
+            followers=followers,
+            leader_bound=leader_bound is not None,
+            options=options.game_solver,
+        )
     bound = np.inf if leader_bound is None else float(leader_bound)
-    cars, stages, result = run_stages(game, start, options.eps_schedule, leader_bound=bound,
-                                      progress=progress)
-    solution = _solution("stackelberg", scenario, game, cars, result, stages, meta)
+    cars, stages, result = run_stages(
+        game, start, options.eps_schedule, leader_bound=bound, progress=progress
+    )
+    solution = game_solution("stackelberg", scenario, game, cars, result, stages, meta)
     if leader_bound is not None:
         solution.meta["leader_bound_s"] = bound
     if result.success and options.verify:
-        report, _ = verify_equilibrium(solution, solvers=solvers, starts=options.verify_starts,
-                                       restarts=options.restarts)
+        report, _ = verify_equilibrium(
+            solution, solvers=solvers, starts=options.verify_starts, restarts=options.restarts
+        )
         for car, entry in report.items():
             entry["must_vanish"] = car in followers
         if progress:
-            progress("best-response gains: " + ", ".join(
-                f"{c} {r['exploitability_s'] * 1e3:.3f} ms"
-                + ("" if r["must_vanish"] else " (leader)")
-                for c, r in report.items() if r["exploitability_s"] is not None))
+            progress(
+                "best-response gains: "
+                + ", ".join(
+                    f"{c} {r['exploitability_s'] * 1e3:.3f} ms"
+                    + ("" if r["must_vanish"] else " (leader)")
+                    for c, r in report.items()
+                    if r["exploitability_s"] is not None
+                )
+            )
     solution.stats.update(
-        build_s=game.build_s + solvers.build_s, start_s=start_s,
+        build_s=game.build_s + solvers.build_s,
+        start_s=start_s,
         total_s=time.perf_counter() - t0,
         iterations=sum(s["iterations"] for s in stages),
         solve_s=sum(s["solve_s"] for s in stages),
     )
     if raise_on_failure and not result.success:
-        raise SolverError(f"Stackelberg game (leader {leader}): IPOPT did not converge (status "
-                          f"{result.status}); the last iterate is kept in error.solution",
-                          result.status, result, solution)
+        raise SolverError(
+            f"Stackelberg game (leader {leader}): IPOPT did not converge (status "
+            f"{result.status}); the last iterate is kept in error.solution",
+            result.status,
+            result,
+            solution,
+        )
     return solution

@@ -41,11 +41,17 @@ def _better_or_equal(x: float, ref: float, tol: float) -> bool:
     return x <= ref + tol
 
 
-def is_dominant(leader_cost: float, follower_cost: float, leader_nash: float,
-                follower_nash: float, tol: float = 1e-4) -> bool:
+def is_dominant(
+    leader_cost: float,
+    follower_cost: float,
+    leader_nash: float,
+    follower_nash: float,
+    tol: float = 1e-4,
+) -> bool:
     """Both players at least as good as in Nash, one strictly better (by > tol)."""
-    both = (_better_or_equal(leader_cost, leader_nash, tol)
-            and _better_or_equal(follower_cost, follower_nash, tol))
+    both = _better_or_equal(leader_cost, leader_nash, tol) and _better_or_equal(
+        follower_cost, follower_nash, tol
+    )
     strict = leader_cost < leader_nash - tol or follower_cost < follower_nash - tol
     return both and strict
 
@@ -57,25 +63,30 @@ def classify(costs: GameCosts, tol: float = 1e-4) -> Classification:
     dom_ba = is_dominant(b_l, a_f, b_n, a_n, tol)
     dominant = tuple(g for g, d in (("SG(A,B)", dom_ab), ("SG(B,A)", dom_ba)) if d)
     if not dominant:
-        return Classification("non-dominant", dominant, None,
-                              "no Stackelberg game improves both players on Nash")
+        return Classification(
+            "non-dominant", dominant, None, "no Stackelberg game improves both players on Nash"
+        )
     if len(dominant) == 1:
-        return Classification("dominant", dominant, dominant[0],
-                              f"only {dominant[0]} improves both players on Nash")
+        return Classification(
+            "dominant", dominant, dominant[0], f"only {dominant[0]} improves both players on Nash"
+        )
     a_pref = _preference(a_l, a_f, tol)
     b_pref = _preference(b_l, b_f, tol)
     if a_pref == b_pref == "lead":
-        return Classification("nonconcurrent", dominant, None,
-                              "both do better under their own leadership")
+        return Classification(
+            "nonconcurrent", dominant, None, "both do better under their own leadership"
+        )
     if a_pref == b_pref == "follow":
         return Classification("stalemate", dominant, None, "both do better as followers")
     if a_pref == b_pref == "indifferent":
-        return Classification("concurrent", dominant, None,
-                              "both are indifferent between leading and following")
+        return Classification(
+            "concurrent", dominant, None, "both are indifferent between leading and following"
+        )
     leader = "A" if "lead" in (a_pref,) or b_pref == "follow" else "B"
     game = "SG(A,B)" if leader == "A" else "SG(B,A)"
-    return Classification("concurrent", dominant, game,
-                          f"the preferences agree: both prefer {leader} to lead")
+    return Classification(
+        "concurrent", dominant, game, f"the preferences agree: both prefer {leader} to lead"
+    )
 
 
 def _preference(lead_cost: float, follow_cost: float, tol: float) -> str:

@@ -37,8 +37,7 @@ def verify_equilibrium(
     responses: dict[str, CarSolution] = {}
     for car in cars or solution.scenario.car_names:
         eq = solution.cars[car]
-        best, _, attempts = solvers.respond(car, solution.cars, starts=starts,
-                                            restarts=restarts)
+        best, _, attempts = solvers.respond(car, solution.cars, starts=starts, restarts=restarts)
         report[car] = {
             "equilibrium_lap_s": eq.lap_time,
             "best_response_lap_s": None if best is None else best.lap_time,

@@ -32,7 +32,10 @@ class CarSolver:
     """The NLP of car ``car`` of ``scenario``, with the cars ``others`` as parameters."""
 
     def __init__(
-        self, scenario: Scenario, car: str, others: Sequence[str] = (),
+        self,
+        scenario: Scenario,
+        car: str,
+        others: Sequence[str] = (),
         options: SolverOptions | None = None,
     ) -> None:
         spec = scenario.car(car)
@@ -42,16 +45,27 @@ class CarSolver:
         self.options = options or SolverOptions()
         self.mesh = scenario.mesh()
         self.problem: AgentProblem = build_agent_problem(
-            self.mesh, spec.params, name=car, others=self.others, wake=scenario.wake,
-            collision=scenario.collision, start=scenario.start,
+            self.mesh,
+            spec.params,
+            name=car,
+            others=self.others,
+            wake=scenario.wake,
+            collision=scenario.collision,
+            start=scenario.start,
         )
         pr = self.problem
         self.n_h = int(pr.h.shape[0])
         self.nlp: CompiledNlp = compile_nlp(
-            pr.w, ca.vertcat(pr.p, pr.q), pr.J, ca.vertcat(pr.h, pr.g), pr.lbw, pr.ubw,
+            pr.w,
+            ca.vertcat(pr.p, pr.q),
+            pr.J,
+            ca.vertcat(pr.h, pr.g),
+            pr.lbw,
+            pr.ubw,
             np.concatenate([np.zeros(self.n_h), pr.lbg]),
             np.concatenate([np.zeros(self.n_h), pr.ubg]),
-            self.options, name=f"car_{car}",
+            self.options,
+            name=f"car_{car}",
         )
         self._variants: dict[str, CompiledNlp] = {repr(self.options): self.nlp}
 
@@ -75,8 +89,10 @@ class CarSolver:
             n = self.mesh.n
             t, y = np.asarray(t, float), np.asarray(y, float)
             if t.shape != (n,) or y.shape != (n,):
-                raise ValueError(f"trajectory of {name!r} must have {n} node values, got "
-                                 f"t {t.shape}, y {y.shape}")
+                raise ValueError(
+                    f"trajectory of {name!r} must have {n} node values, got "
+                    f"t {t.shape}, y {y.shape}"
+                )
             parts += [t, y]
         return np.concatenate(parts)
 
@@ -97,13 +113,18 @@ class CarSolver:
         else:
             w = pack_variables(self.problem, car.states, np.vstack([car.controls, car.F_acc]))
         lam_ok = (
-            with_multipliers and car.lam_x is not None and car.lam_g is not None
-            and car.lam_x.shape == (self.nlp.n_var,) and car.lam_g.shape == (self.nlp.n_con,)
+            with_multipliers
+            and car.lam_x is not None
+            and car.lam_g is not None
+            and car.lam_x.shape == (self.nlp.n_var,)
+            and car.lam_g.shape == (self.nlp.n_con,)
         )
         return StartPoint(w, car.lam_x if lam_ok else None, car.lam_g if lam_ok else None)
 
     def solve(
-        self, others: OtherTrajectories | None = None, start: StartPoint | None = None,
+        self,
+        others: OtherTrajectories | None = None,
+        start: StartPoint | None = None,
         options: SolverOptions | None = None,
     ) -> tuple[CarSolution, NlpResult]:
         """Solve from ``start`` (default: the quasi-steady guess). A start with
@@ -124,25 +145,41 @@ class CarSolver:
         if key not in self._variants:
             pr = self.problem
             self._variants[key] = compile_nlp(
-                pr.w, ca.vertcat(pr.p, pr.q), pr.J, ca.vertcat(pr.h, pr.g), self.nlp.lbx,
-                self.nlp.ubx, self.nlp.lbg, self.nlp.ubg, options, name=f"car_{self.car}",
+                pr.w,
+                ca.vertcat(pr.p, pr.q),
+                pr.J,
+                ca.vertcat(pr.h, pr.g),
+                self.nlp.lbx,
+                self.nlp.ubx,
+                self.nlp.lbg,
+                self.nlp.ubg,
+                options,
+                name=f"car_{self.car}",
             )
         return self._variants[key]
 
-    def car_solution(self, w: np.ndarray, params: np.ndarray,
-                     result: NlpResult | None = None) -> CarSolution:
+    def car_solution(
+        self, w: np.ndarray, params: np.ndarray, result: NlpResult | None = None
+    ) -> CarSolution:
         """A :class:`CarSolution` from scaled variables ``w`` and parameters."""
         n_p = int(self.problem.p.shape[0])
         return make_car_solution(
-            self.problem, w, params[:n_p], params[n_p:],
+            self.problem,
+            w,
+            params[:n_p],
+            params[n_p:],
             lam_x=None if result is None else result.lam_x,
             lam_g=None if result is None else result.lam_g,
         )
 
 
 def make_car_solution(
-    problem: AgentProblem, w: np.ndarray, p: np.ndarray, q: np.ndarray,
-    lam_x: np.ndarray | None = None, lam_g: np.ndarray | None = None,
+    problem: AgentProblem,
+    w: np.ndarray,
+    p: np.ndarray,
+    q: np.ndarray,
+    lam_x: np.ndarray | None = None,
+    lam_g: np.ndarray | None = None,
 ) -> CarSolution:
     """A :class:`CarSolution` of ``problem`` at scaled variables ``w``, parameters ``p``
     and other cars' node values ``q`` (multipliers in the single-car NLP layout)."""
@@ -157,10 +194,16 @@ def make_car_solution(
     U = np.array(out[1].full())
     zeros = np.zeros(U.shape[1])
     return CarSolution(
-        name=problem.name, params=problem.params, states=X, controls=U[:5], F_acc=U[5],
+        name=problem.name,
+        params=problem.params,
+        states=X,
+        controls=U[:5],
+        F_acc=U[5],
         c_x_int=np.array(out[2].full()).ravel() if len(out) > 2 else zeros,
         c_z_int=np.array(out[3].full()).ravel() if len(out) > 2 else zeros,
-        w=np.array(w, float), lam_x=lam_x, lam_g=lam_g,
+        w=np.array(w, float),
+        lam_x=lam_x,
+        lam_g=lam_g,
     )
 
 

@@ -40,8 +40,13 @@ def _lat_usage(v: float, curvature: float, p: VehicleParams) -> float:
 
 
 def quasi_steady_speed(
-    s: np.ndarray, curvature: np.ndarray, theta: np.ndarray, p: VehicleParams,
-    *, power_fraction: float = 1.0, v_cap: float = 120.0,
+    s: np.ndarray,
+    curvature: np.ndarray,
+    theta: np.ndarray,
+    p: VehicleParams,
+    *,
+    power_fraction: float = 1.0,
+    v_cap: float = 120.0,
 ) -> np.ndarray:
     """Quasi-steady speed [m/s] at the N mesh nodes of a closed lap.
 

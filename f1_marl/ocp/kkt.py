@@ -98,14 +98,26 @@ def kkt_block(problem: AgentProblem) -> KKTBlock:
     # dL/dw: the bound rows are linear, so their part is written directly.
     smooth = problem.J + ca.dot(lam, problem.h)
     if g_row.size:
-        mu_g = mu[bound_var.size:]
+        mu_g = mu[bound_var.size :]
         smooth = smooth + ca.dot(mu_g, c_gen)
     grad = ca.gradient(smooth, w)
     if bound_var.size:  # sparse scatter of +-mu onto the bounded entries
-        scatter = ca.DM.triplet(bound_var.tolist(), list(range(bound_var.size)),
-                                ca.DM(bound_side), int(w.shape[0]), bound_var.size)
+        scatter = ca.DM.triplet(
+            bound_var.tolist(),
+            list(range(bound_var.size)),
+            ca.DM(bound_side),
+            int(w.shape[0]),
+            bound_var.size,
+        )
         grad = grad + ca.mtimes(scatter, mu[: bound_var.size])
     return KKTBlock(
-        problem=problem, lam=lam, mu=mu, c=c, stationarity=grad,
-        bound_var=bound_var, bound_side=bound_side, g_row=g_row, g_side=g_side,
+        problem=problem,
+        lam=lam,
+        mu=mu,
+        c=c,
+        stationarity=grad,
+        bound_var=bound_var,
+        bound_side=bound_side,
+        g_row=g_row,
+        g_side=g_side,
     )

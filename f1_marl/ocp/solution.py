@@ -133,7 +133,9 @@ class Solution:
         """Write the solution to ``path`` (``.npz`` appended if missing); returns the path."""
         path = Path(path)
         if path.suffix != ".npz":
-            path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+            path = (
+                path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+            )
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, np.ndarray] = {"mesh/s": self.s}
         for name, car in self.cars.items():
@@ -146,10 +148,16 @@ class Solution:
                 if value is not None:
                     arrays[f"{name}/{key}"] = value
         meta = {
-            "format": "f1_marl.solution", "version": FORMAT_VERSION, "kind": self.kind,
-            "converged": self.converged, "status": self.status, "cars": list(self.cars),
-            "scenario": scenario_to_dict(self.scenario), "stats": _jsonable(self.stats),
-            "meta": _jsonable(self.meta), "lap_time_s": self.lap_times(),
+            "format": "f1_marl.solution",
+            "version": FORMAT_VERSION,
+            "kind": self.kind,
+            "converged": self.converged,
+            "status": self.status,
+            "cars": list(self.cars),
+            "scenario": scenario_to_dict(self.scenario),
+            "stats": _jsonable(self.stats),
+            "meta": _jsonable(self.meta),
+            "lap_time_s": self.lap_times(),
         }
         arrays["__meta__"] = np.array(json.dumps(meta))
         np.savez(path, **arrays)
@@ -168,23 +176,33 @@ class Solution:
             raise ValueError(f"{path}: not an f1_marl solution (no __meta__ entry)")
         meta = json.loads(str(arrays.pop("__meta__")))
         if meta.get("format") != "f1_marl.solution" or meta.get("version") != FORMAT_VERSION:
-            raise ValueError(f"{path}: unsupported solution format {meta.get('format')!r} "
-                             f"version {meta.get('version')!r}")
+            raise ValueError(
+                f"{path}: unsupported solution format {meta.get('format')!r} "
+                f"version {meta.get('version')!r}"
+            )
         scenario = scenario_from_dict(meta["scenario"])
         cars = {}
         for name in meta["cars"]:
             spec = scenario.car(name)
             opt = {k: arrays.get(f"{name}/{k}") for k in ("w", "lam_x", "lam_g")}
             cars[name] = CarSolution(
-                name=name, params=spec.params,
+                name=name,
+                params=spec.params,
                 states=np.stack([arrays[f"{name}/{k}"] for k in STATE_NAMES]),
                 controls=np.stack([arrays[f"{name}/{k}"] for k in CONTROL_NAMES]),
-                F_acc=arrays[f"{name}/F_acc"], c_x_int=arrays[f"{name}/c_x_int"],
-                c_z_int=arrays[f"{name}/c_z_int"], **opt,
+                F_acc=arrays[f"{name}/F_acc"],
+                c_x_int=arrays[f"{name}/c_x_int"],
+                c_z_int=arrays[f"{name}/c_z_int"],
+                **opt,
             )
         return cls(
-            kind=meta["kind"], scenario=scenario, s=arrays["mesh/s"], cars=cars,
-            converged=meta["converged"], status=meta["status"], stats=meta["stats"],
+            kind=meta["kind"],
+            scenario=scenario,
+            s=arrays["mesh/s"],
+            cars=cars,
+            converged=meta["converged"],
+            status=meta["status"],
+            stats=meta["stats"],
             meta=meta["meta"],
         )
 

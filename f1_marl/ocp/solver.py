@@ -52,9 +52,12 @@ class SolverOptions:
         if self.warm_start:
             push = self.warm_bound_push
             opts.update(
-                warm_start_init_point="yes", warm_start_bound_push=push,
-                warm_start_bound_frac=push, warm_start_slack_bound_push=push,
-                warm_start_slack_bound_frac=push, warm_start_mult_bound_push=push,
+                warm_start_init_point="yes",
+                warm_start_bound_push=push,
+                warm_start_bound_frac=push,
+                warm_start_slack_bound_push=push,
+                warm_start_slack_bound_frac=push,
+                warm_start_mult_bound_push=push,
             )
         if self.mu_init is not None:
             opts["mu_init"] = self.mu_init
@@ -83,8 +86,9 @@ class SolverError(F1MarlError, RuntimeError):
     :class:`NlpResult` at the last iterate (and ``solution`` a Solution built from it,
     where the caller could build one)."""
 
-    def __init__(self, message: str, status: str, result: NlpResult | None = None,
-                 solution: Any = None) -> None:
+    def __init__(
+        self, message: str, status: str, result: NlpResult | None = None, solution: Any = None
+    ) -> None:
         super().__init__(message)
         self.status = status
         self.result = result
@@ -106,36 +110,64 @@ class CompiledNlp:
 
 
 def compile_nlp(
-    x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, lbx, ubx, lbg, ubg,
-    options: SolverOptions, name: str = "nlp",
+    x: ca.SX,
+    p: ca.SX,
+    f: ca.SX,
+    g: ca.SX,
+    lbx,
+    ubx,
+    lbg,
+    ubg,
+    options: SolverOptions,
+    name: str = "nlp",
 ) -> CompiledNlp:
     """Build the IPOPT solver for ``min f(x, p) s.t. lbg <= g(x, p) <= ubg, lbx <= x <= ubx``."""
     t0 = time.perf_counter()
     nlp = {"x": x, "p": p, "f": f, "g": g}
-    solver = ca.nlpsol(name, "ipopt", nlp, {
-        "ipopt": options.ipopt_options(), "print_time": False, "error_on_fail": False,
-        "record_time": True,
-    })
+    solver = ca.nlpsol(
+        name,
+        "ipopt",
+        nlp,
+        {
+            "ipopt": options.ipopt_options(),
+            "print_time": False,
+            "error_on_fail": False,
+            "record_time": True,
+        },
+    )
     return CompiledNlp(
-        solver=solver, n_var=int(x.shape[0]), n_con=int(g.shape[0]),
+        solver=solver,
+        n_var=int(x.shape[0]),
+        n_con=int(g.shape[0]),
         build_s=time.perf_counter() - t0,
-        lbx=np.asarray(lbx, float), ubx=np.asarray(ubx, float),
-        lbg=np.asarray(lbg, float), ubg=np.asarray(ubg, float),
+        lbx=np.asarray(lbx, float),
+        ubx=np.asarray(ubx, float),
+        lbg=np.asarray(lbg, float),
+        ubg=np.asarray(ubg, float),
     )
 
 
 def run_nlp(
-    nlp: CompiledNlp, x0: np.ndarray, p: np.ndarray, *,
-    lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None,
-    lbx: np.ndarray | None = None, ubx: np.ndarray | None = None,
-    lbg: np.ndarray | None = None, ubg: np.ndarray | None = None,
+    nlp: CompiledNlp,
+    x0: np.ndarray,
+    p: np.ndarray,
+    *,
+    lam_x0: np.ndarray | None = None,
+    lam_g0: np.ndarray | None = None,
+    lbx: np.ndarray | None = None,
+    ubx: np.ndarray | None = None,
+    lbg: np.ndarray | None = None,
+    ubg: np.ndarray | None = None,
 ) -> NlpResult:
     """Solve a compiled NLP from x0 (and multipliers, for a warm start). Never raises on
     non-convergence: check ``result.success`` (see :func:`raise_if_failed`)."""
     args = dict(
-        x0=x0, p=p,
-        lbx=nlp.lbx if lbx is None else lbx, ubx=nlp.ubx if ubx is None else ubx,
-        lbg=nlp.lbg if lbg is None else lbg, ubg=nlp.ubg if ubg is None else ubg,
+        x0=x0,
+        p=p,
+        lbx=nlp.lbx if lbx is None else lbx,
+        ubx=nlp.ubx if ubx is None else ubx,
+        lbg=nlp.lbg if lbg is None else lbg,
+        ubg=nlp.ubg if ubg is None else ubg,
     )
     if lam_x0 is not None:
         args["lam_x0"] = lam_x0
@@ -149,19 +181,37 @@ def run_nlp(
     x = np.array(out["x"].full()).ravel()
     finite = bool(np.all(np.isfinite(x)))
     return NlpResult(
-        x=x, lam_x=np.array(out["lam_x"].full()).ravel(),
-        lam_g=np.array(out["lam_g"].full()).ravel(), f=float(out["f"]),
-        g=np.array(out["g"].full()).ravel(), status=status,
-        success=status in CONVERGED and finite, iterations=int(stats.get("iter_count", -1)),
-        solve_s=elapsed, stats=_plain_stats(stats),
+        x=x,
+        lam_x=np.array(out["lam_x"].full()).ravel(),
+        lam_g=np.array(out["lam_g"].full()).ravel(),
+        f=float(out["f"]),
+        g=np.array(out["g"].full()).ravel(),
+        status=status,
+        success=status in CONVERGED and finite,
+        iterations=int(stats.get("iter_count", -1)),
+        solve_s=elapsed,
+        stats=_plain_stats(stats),
     )
 
 
 def _plain_stats(stats: dict[str, Any]) -> dict[str, Any]:
-    keep = ("return_status", "iter_count", "success", "t_wall_total", "t_proc_total",
-            "n_call_nlp_f", "n_call_nlp_grad_f", "n_call_nlp_jac_g", "n_call_nlp_hess_l",
-            "t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g",
-            "t_wall_nlp_hess_l", "unified_return_status")
+    keep = (
+        "return_status",
+        "iter_count",
+        "success",
+        "t_wall_total",
+        "t_proc_total",
+        "n_call_nlp_f",
+        "n_call_nlp_grad_f",
+        "n_call_nlp_jac_g",
+        "n_call_nlp_hess_l",
+        "t_wall_nlp_f",
+        "t_wall_nlp_g",
+        "t_wall_nlp_grad_f",
+        "t_wall_nlp_jac_g",
+        "t_wall_nlp_hess_l",
+        "unified_return_status",
+    )
     out = {}
     for key in keep:
         if key in stats:
@@ -179,7 +229,9 @@ def raise_if_failed(result: NlpResult, what: str, solution: Any = None) -> None:
         f"{what}: IPOPT did not converge (status {result.status}, "
         f"{result.iterations} iterations); the last iterate is kept in error.result"
         + (" and error.solution" if solution is not None else ""),
-        status=result.status, result=result, solution=solution,
+        status=result.status,
+        result=result,
+        solution=solution,
     )
 
 
@@ -192,10 +244,16 @@ def available_linear_solvers() -> list[str]:
         old = sys.stdout
         try:
             sys.stdout = silent
-            s = ca.nlpsol("probe", "ipopt", {"x": x, "f": (x - 1) ** 2}, {
-                "ipopt": {"linear_solver": name, "print_level": 0, "sb": "yes"},
-                "print_time": False, "error_on_fail": False,
-            })
+            s = ca.nlpsol(
+                "probe",
+                "ipopt",
+                {"x": x, "f": (x - 1) ** 2},
+                {
+                    "ipopt": {"linear_solver": name, "print_level": 0, "sb": "yes"},
+                    "print_time": False,
+                    "error_on_fail": False,
+                },
+            )
             s(x0=0)
             if s.stats().get("return_status") == "Solve_Succeeded":
                 found.append(name)

@@ -138,8 +138,11 @@ class AgentProblem:
     def param_values(self, t_init: float | None = None, **fixed_start: float) -> np.ndarray:
         """Numeric parameter vector: t_init [s] (default 0), E_b0 and dE_b_target [J] from
         the vehicle parameters; v0, y0, phi0 for a fixed start."""
-        values = [0.0 if t_init is None else float(t_init), self.params.E_b0,
-                  self.params.dE_b_target]
+        values = [
+            0.0 if t_init is None else float(t_init),
+            self.params.E_b0,
+            self.params.dE_b_target,
+        ]
         if self.start == "fixed":
             values += [float(fixed_start.get(k, 0.0)) for k in FIXED_START_PARAMS]
         return np.array(values)
@@ -159,16 +162,17 @@ def interval_function(params: VehicleParams) -> ca.Function:
     ds, gamma, theta, c_x, c_z = (ca.SX.sym(k) for k in ("ds", "gamma", "theta", "c_x", "c_z"))
     xs = State(*ca.vertsplit(x))
     P_f, P_k, P_brk, P_K2ES, a_lat, F_acc = ca.vertsplit(u)
-    step = euler_step(xs, Control(P_f, P_k, P_brk, P_K2ES, a_lat), ds, gamma, theta, c_x,
-                      params, CA)
+    step = euler_step(
+        xs, Control(P_f, P_k, P_brk, P_K2ES, a_lat), ds, gamma, theta, c_x, params, CA
+    )
     defect = (x_next - ca.vertcat(*step)) / STATE_SCALE
     P_kdc = mguk_dc_power(P_k, params)
     F_dec = propulsive_power(P_f, P_k, P_brk, params) / xs.v - F_acc
     e_acc, e_dec = envelope_margins(xs.v, a_lat, F_acc, F_dec, c_z, params)
-    ineq = ca.vertcat(P_kdc / POWER_SCALE, (P_K2ES - P_kdc) / POWER_SCALE,
-                      F_dec / FORCE_SCALE, e_acc, e_dec)
-    return ca.Function("interval", [x, u, x_next, ds, gamma, theta, c_x, c_z],
-                       [defect, ineq])
+    ineq = ca.vertcat(
+        P_kdc / POWER_SCALE, (P_K2ES - P_kdc) / POWER_SCALE, F_dec / FORCE_SCALE, e_acc, e_dec
+    )
+    return ca.Function("interval", [x, u, x_next, ds, gamma, theta, c_x, c_z], [defect, ineq])
 
 
 def pair_function(params: VehicleParams) -> ca.Function:
@@ -221,9 +225,12 @@ def build_agent_problem(
     inf = np.inf
     ones = np.ones(n)
     node_bounds = {  # (lower, upper) at every node
-        "v": (pr.v_min * ones, inf * ones), "E_f": (-inf * ones, inf * ones),
-        "E_b": (0.0 * ones, pr.E_b_max * ones), "t": (-inf * ones, inf * ones),
-        "E_K2ES": (-inf * ones, inf * ones), "y": (y_min, y_max),
+        "v": (pr.v_min * ones, inf * ones),
+        "E_f": (-inf * ones, inf * ones),
+        "E_b": (0.0 * ones, pr.E_b_max * ones),
+        "t": (-inf * ones, inf * ones),
+        "E_K2ES": (-inf * ones, inf * ones),
+        "y": (y_min, y_max),
         "phi": (-pr.phi_max * ones, pr.phi_max * ones),
     }
     node_bounds["E_f"][1][-1] = pr.E_f_max  # monotone budgets: bound the finish only
@@ -248,9 +255,12 @@ def build_agent_problem(
         else:
             rows.append(ca.horzcat(start_values[key], values))
     control_bounds = {
-        "P_f": (0.0, pr.P_f_max), "P_k": (-pr.P_k_abs_max, pr.P_k_abs_max),
-        "P_brk": (0.0, pr.P_brk_max), "P_K2ES": (pr.P_kdc_min, 0.0),
-        "a_lat": (pr.a_lat_min, pr.a_lat_max), "F_acc": (0.0, inf),
+        "P_f": (0.0, pr.P_f_max),
+        "P_k": (-pr.P_k_abs_max, pr.P_k_abs_max),
+        "P_brk": (0.0, pr.P_brk_max),
+        "P_K2ES": (pr.P_kdc_min, 0.0),
+        "a_lat": (pr.a_lat_min, pr.a_lat_max),
+        "F_acc": (0.0, inf),
     }
     u_rows = []
     for j, key in enumerate(CONTROL_VARS):
@@ -279,8 +289,14 @@ def build_agent_problem(
 
     interval = interval_function(pr).map(n - 1)
     defects, ineq = interval(
-        X[:, :-1], U, X[:, 1:], ca.DM(mesh.ds).T, ca.DM(mesh.curvature).T,
-        ca.DM(mesh.slope).T, c_x[:, :-1], c_z[:, :-1],
+        X[:, :-1],
+        U,
+        X[:, 1:],
+        ca.DM(mesh.ds).T,
+        ca.DM(mesh.curvature).T,
+        ca.DM(mesh.slope).T,
+        c_x[:, :-1],
+        c_z[:, :-1],
     )
 
     g_rows: list[ca.SX] = []
@@ -301,20 +317,36 @@ def build_agent_problem(
     add_g("force_split", ineq[2, :].T, -inf, 0.0)
     add_g("envelope_acc", ineq[3, :].T, -inf, 0.0)
     add_g("envelope_dec", ineq[4, :].T, -inf, 0.0)
-    add_g("battery_target",
-          (X[2, n - 1] - par["E_b0"] - par["dE_b_target"]) / ENERGY_SCALE, 0.0, inf)
+    add_g(
+        "battery_target", (X[2, n - 1] - par["E_b0"] - par["dE_b_target"]) / ENERGY_SCALE, 0.0, inf
+    )
     if collision:
         for other, margin in zip(others, margins, strict=True):
             add_g(f"collision_{other}", margin, 0.0, inf)
 
     return AgentProblem(
-        name=name, params=pr, mesh=mesh, wake=wake, collision=collision, start=start,
-        w=ca.vertcat(*w_parts), lbw=np.concatenate(lbw), ubw=np.concatenate(ubw),
-        p=p_sym, param_names=par_names, q=q, others=other_slices,
-        X=X, U=U, J=X[3, n - 1] - par["t_init"],
-        h=ca.vec(defects), g=ca.vertcat(*g_rows),
-        lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
-        h_blocks=[ConstraintBlock("dynamics", 0, 7 * (n - 1))], g_blocks=g_blocks,
+        name=name,
+        params=pr,
+        mesh=mesh,
+        wake=wake,
+        collision=collision,
+        start=start,
+        w=ca.vertcat(*w_parts),
+        lbw=np.concatenate(lbw),
+        ubw=np.concatenate(ubw),
+        p=p_sym,
+        param_names=par_names,
+        q=q,
+        others=other_slices,
+        X=X,
+        U=U,
+        J=X[3, n - 1] - par["t_init"],
+        h=ca.vec(defects),
+        g=ca.vertcat(*g_rows),
+        lbg=np.concatenate(lbg),
+        ubg=np.concatenate(ubg),
+        h_blocks=[ConstraintBlock("dynamics", 0, 7 * (n - 1))],
+        g_blocks=g_blocks,
         w_map=VariableMap(*(np.array(c) for c in zip(*where, strict=True))),
         wake_x=c_x[:, :-1].T if others and wake else None,
         wake_z=c_z[:, :-1].T if others and wake else None,

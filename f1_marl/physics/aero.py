@@ -117,7 +117,7 @@ def collision_margin(t_gap: Any, y_gap: Any, p: VehicleParams) -> Any:
 def aero_power(v: Any, a_lat: Any, c_x_int: Any, p: VehicleParams, ops: Any = NP) -> Any:
     """Aerodynamic drag power P_aero,tot [W] at speed v [m/s], lateral acceleration a_lat
     [m/s^2] and wake drag reduction c_x_int [-]: c_d1 (1 - C_x) v^3 + c_d2 |a_lat| v."""
-    return p.c_d1 * (1.0 - c_x_int) * v**3 + p.c_d2 * ops.smooth_abs(a_lat, p.abs_eps) * v
+    return p.c_d1 * (1.0 - c_x_int) * v * v * v + p.c_d2 * ops.smooth_abs(a_lat, p.abs_eps) * v
 
 
 def rolling_power(v: Any, theta: Any, p: VehicleParams, ops: Any = NP) -> Any:

@@ -47,17 +47,19 @@ def centerline_speed(v: Any, y: Any, phi: Any, gamma: Any, ops: Any = NP) -> Any
     return v * ops.cos(phi) / (1.0 - y * gamma)
 
 
-def time_derivatives(
-    x: State, u: Control, gamma: Any, theta: Any, c_x_int: Any, p: VehicleParams, ops: Any = NP
+def _rates(
+    x: State,
+    u: Control,
+    gamma: Any,
+    theta: Any,
+    c_x_int: Any,
+    p: VehicleParams,
+    ops: Any,
+    v_c: Any,
 ) -> State:
-    """Time-domain right-hand side F(x, u) = dx/dt (units of each state per second).
-
-    gamma [1/m] and theta [rad] are the track's curvature and slope here, c_x_int [-] the
-    wake drag reduction felt by this car.
-    """
+    """dx/dt given the centerline speed v_c (computed once by the callers)."""
     P_p = propulsive_power(u.P_f, u.P_k, u.P_brk, p)
     P_ext = external_power(x.v, u.a_lat, c_x_int, theta, p, ops)
-    v_c = centerline_speed(x.v, x.y, x.phi, gamma, ops)
     return State(
         v=(P_p - P_ext) / (p.m * x.v),
         E_f=u.P_f,
@@ -69,13 +71,25 @@ def time_derivatives(
     )
 
 
+def time_derivatives(
+    x: State, u: Control, gamma: Any, theta: Any, c_x_int: Any, p: VehicleParams, ops: Any = NP
+) -> State:
+    """Time-domain right-hand side F(x, u) = dx/dt (units of each state per second).
+
+    gamma [1/m] and theta [rad] are the track's curvature and slope here, c_x_int [-] the
+    wake drag reduction felt by this car.
+    """
+    v_c = centerline_speed(x.v, x.y, x.phi, gamma, ops)
+    return _rates(x, u, gamma, theta, c_x_int, p, ops, v_c)
+
+
 def space_derivatives(
     x: State, u: Control, gamma: Any, theta: Any, c_x_int: Any, p: VehicleParams, ops: Any = NP
 ) -> State:
     """Space-domain right-hand side dx/ds = F(x, u) / v_c (units of each state per metre)."""
-    inv_vc = (1.0 - x.y * gamma) / (x.v * ops.cos(x.phi))
-    F = time_derivatives(x, u, gamma, theta, c_x_int, p, ops)
-    return State(*(f * inv_vc for f in F))
+    v_c = centerline_speed(x.v, x.y, x.phi, gamma, ops)
+    F = _rates(x, u, gamma, theta, c_x_int, p, ops, v_c)
+    return State(*(f / v_c for f in F))
 
 
 def euler_step(

@@ -8,10 +8,9 @@ NLP stays twice differentiable.
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 from typing import Any
-
-import math
 
 import casadi as ca
 import numpy as np
@@ -62,6 +61,7 @@ CA = SimpleNamespace(
     clamp=_ca_clamp,
     smooth_abs=_ca_smooth_abs,
 )
+
 
 def _math_smooth_abs(x: float, eps: float) -> float:
     return math.sqrt(x * x + eps * eps)

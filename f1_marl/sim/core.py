@@ -6,9 +6,7 @@ arrays of a common shape (``NPX``, the batched path). ``NPX``/``MATHX`` are the 
 ``NP``/``MATH`` namespaces plus what the projection needs: ``where`` (elementwise
 choice), ``any``, ``clip_tol`` (clip with a tolerance, reporting the violation), and
 ``subset`` (work on the elements that need it only: take them out, put the results
-back; for floats the value is handed through). ``NPX`` keeps ``cos`` and ``sin`` of
-its last three arrays (by identity), since the physics evaluates ``cos(phi)`` of the
-same state several times per step; arrays handed to it must not be changed in place.
+back; for floats the value is handed through).
 
 Projection order (each step reported under its limit's name, see :data:`LIMITS`):
 
@@ -148,30 +146,6 @@ class _Whole:
 _WHOLE = _Whole()
 
 
-class _Recent:
-    """``f(x)`` remembering its last few results: the same array object (by identity,
-    which the kept reference pins) gives the kept result back."""
-
-    size = 3
-
-    def __init__(self, f: Any) -> None:
-        self._f = f
-        self._kept: tuple[tuple[Any, Any], ...] = ()
-
-    def __call__(self, x: Any) -> Any:
-        kept = self._kept
-        for key, value in kept:
-            if key is x:
-                return value
-        value = self._f(x)
-        if isinstance(x, np.ndarray):
-            self._kept = ((x, value),) + kept[: self.size - 1]
-        return value
-
-    def __reduce__(self) -> tuple[Any, tuple[Any]]:
-        return (_Recent, (self._f,))
-
-
 # --- float helpers ------------------------------------------------------------------
 def _math_clip_tol(x: float, lo: float, hi: float, tol: float) -> tuple[float, float]:
     over = x - hi
@@ -195,8 +169,6 @@ def _math_subset(mask: bool) -> _Whole:
 NPX = SimpleNamespace(**vars(NP))
 NPX.__dict__.update(
     name="numpy-sim",
-    cos=_Recent(np.cos),
-    sin=_Recent(np.sin),
     where=np.where,
     any=_np_any,
     clip_tol=_np_clip_tol,
