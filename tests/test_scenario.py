@@ -1,0 +1,98 @@
+"""Scenarios: the shipped files, overrides, serialization, and clear errors."""
+
+from __future__ import annotations
+
+import pytest
+
+from f1_marl.errors import ScenarioError
+from f1_marl.scenario import (
+    load_scenario,
+    scenario_from_dict,
+    scenario_names,
+    scenario_to_dict,
+)
+
+GOOD = """
+[scenario]
+name = "duel"
+track = "oval"
+mesh_n = 80
+wake = true
+collision = false
+
+[[car]]
+name = "A"
+t_init = 0.0
+
+[[car]]
+name = "B"
+t_init = 0.4
+dE_b_target = -1.0e6
+t_init_range = [0.2, 0.6]
+"""
+
+
+def test_default_scenario():
+    scenario = load_scenario()
+    assert "default" in scenario_names()
+    assert scenario.car_names == ("A", "B")
+    assert scenario.track_name == "compact" and scenario.mesh_n is None
+    assert scenario.car("B").t_init == 0.5 and scenario.car("A").t_init == 0.0
+    assert scenario.mesh().n == 430  # the track's default rule
+    with pytest.raises(ScenarioError, match="no car named 'C'"):
+        scenario.car("C")
+
+
+def test_file_overrides_and_round_trip(tmp_path):
+    path = tmp_path / "duel.toml"
+    path.write_text(GOOD)
+    scenario = load_scenario(path, mesh_n=60)
+    assert scenario.name == "duel" and scenario.mesh_n == 60 and scenario.collision is False
+    b = scenario.car("B")
+    assert b.params.dE_b_target == -1.0e6 and b.t_init_range == (0.2, 0.6)
+    changed = scenario.with_car("B", t_init=0.7, m=900.0)
+    assert changed.car("B").t_init == 0.7 and changed.car("B").params.m == 900.0
+    assert scenario.car("B").t_init == 0.4  # the original is unchanged
+    assert scenario_from_dict(scenario_to_dict(changed)) == changed
+    assert load_scenario(path, track="speedway").track_name == "speedway"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (GOOD.replace("wake = true", "wake = 1"), r"field 'wake' must be true or false"),
+        (GOOD.replace("mesh_n = 80", "mesh_n = 5"), r"field 'mesh_n'"),
+        (GOOD.replace("wake = true", "wakes = true"), r"unknown field\(s\) \['wakes'\]"),
+        (GOOD.replace('name = "B"', 'name = "A"'), r"car names must be unique"),
+        (GOOD.replace("t_init = 0.4", 't_init = "soon"'), r"car 2 \(B\): field 't_init'"),
+        (GOOD.replace("[0.2, 0.6]", "[0.6, 0.2]"), r"field 't_init_range' must have low <= high"),
+        (GOOD.replace("dE_b_target = -1.0e6", "c_d1 = -1.0"), r"car 2 \(B\).*'c_d1' must be >= 0"),
+        (
+            GOOD.replace("dE_b_target = -1.0e6", "mass = 800"),
+            r"car 2 \(B\).*unknown vehicle parameter",
+        ),
+        (GOOD.replace("collision = false", 'start = "rolling"'), r"field 'start' must be one of"),
+        ("[scenario]\nname = 'x'\n", r"needs at least one \[\[car\]\] table"),
+        (GOOD + "\n[extra]\na = 1\n", r"unknown table\(s\) \['extra'\]"),
+        ("[scenario\n", r"not valid TOML"),
+    ],
+)
+def test_bad_files_name_the_file_and_field(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(path)
+    assert "bad.toml" in str(info.value)
+
+
+def test_bad_names_and_overrides(tmp_path):
+    with pytest.raises(ScenarioError, match="unknown scenario 'nope'"):
+        load_scenario("nope")
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(tmp_path / "missing.toml")
+    with pytest.raises(ScenarioError, match="cannot override"):
+        load_scenario(laps=3)
+    with pytest.raises(ScenarioError, match="mesh_n"):
+        load_scenario(mesh_n=3)
+    with pytest.raises(ScenarioError, match="car 'B'.*'m' must be > 0"):
+        load_scenario().with_car("B", m=-1.0)
