@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from f1_marl.games.game import GameNLP, game_solution, run_stages
 from f1_marl.games.ibr import iterated_best_response
 from f1_marl.games.response import THOROUGH_STARTS, Progress, ResponseSolvers
-from f1_marl.games.verify import verify_equilibrium
+from f1_marl.games.verify import format_gains, verify_equilibrium
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import SolverError, SolverOptions
 from f1_marl.scenario import Scenario
@@ -54,6 +54,22 @@ class GameOptions:
     car_solver: SolverOptions = field(default_factory=SolverOptions)
 
 
+def ibr_start(
+    scenario: Scenario, options: GameOptions, solvers: ResponseSolvers
+) -> tuple[dict[str, CarSolution], dict]:
+    """The KKT games' start point: ``options.start_sweeps`` sweeps of iterated best
+    response from the solo laps. Returns the cars and a record of the sweeps."""
+    ibr = iterated_best_response(
+        scenario,
+        max_sweeps=options.start_sweeps,
+        solvers=solvers,
+        first_starts=options.start_first,
+        starts=options.start_later,
+        restarts=0,
+    )
+    return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"]}
+
+
 def solve_nash(
     scenario: Scenario,
     *,
@@ -78,16 +94,7 @@ def solve_nash(
     solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress)
     meta: dict = {}
     if start is None:
-        ibr = iterated_best_response(
-            scenario,
-            max_sweeps=options.start_sweeps,
-            solvers=solvers,
-            first_starts=options.start_first,
-            starts=options.start_later,
-            restarts=0,
-        )
-        start = ibr.cars
-        meta["start"] = {"ibr_status": ibr.status, "history": ibr.meta["history"]}
+        start, meta["start"] = ibr_start(scenario, options, solvers)
     start_s = time.perf_counter() - t0
     if game is None:
         game = GameNLP(scenario, leaders=(), options=options.game_solver)
@@ -103,15 +110,7 @@ def solve_nash(
         )
         attempts[-1]["exploitability_s"] = solution.meta["exploitability_s"]
         if progress:
-            progress(
-                "exploitability: "
-                + ", ".join(
-                    f"{c} {r['exploitability_s'] * 1e3:.3f} ms"
-                    if r["exploitability_s"] is not None
-                    else f"{c} n/a"
-                    for c, r in report.items()
-                )
-            )
+            progress("exploitability: " + format_gains(report))
         bad = [
             c
             for c, r in report.items()

@@ -17,10 +17,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from f1_marl.games.game import GameNLP, game_solution, run_stages
-from f1_marl.games.ibr import iterated_best_response
-from f1_marl.games.nash import GameOptions
+from f1_marl.games.nash import GameOptions, ibr_start
 from f1_marl.games.response import Progress, ResponseSolvers
-from f1_marl.games.verify import verify_equilibrium
+from f1_marl.games.verify import format_gains, verify_equilibrium
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import SolverError
 from f1_marl.scenario import Scenario
@@ -58,16 +57,7 @@ def solve_stackelberg(
     solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress)
     meta: dict = {"leader": leader}
     if start is None:
-        ibr = iterated_best_response(
-            scenario,
-            max_sweeps=options.start_sweeps,
-            solvers=solvers,
-            first_starts=options.start_first,
-            starts=options.start_later,
-            restarts=0,
-        )
-        start = ibr.cars
-        meta["start"] = {"ibr_status": ibr.status, "history": ibr.meta["history"]}
+        start, meta["start"] = ibr_start(scenario, options, solvers)
     start_s = time.perf_counter() - t0
     if game is None:
         game = GameNLP(
@@ -91,15 +81,7 @@ def solve_stackelberg(
         for car, entry in report.items():
             entry["must_vanish"] = car in followers
         if progress:
-            progress(
-                "best-response gains: "
-                + ", ".join(
-                    f"{c} {r['exploitability_s'] * 1e3:.3f} ms"
-                    + ("" if r["must_vanish"] else " (leader)")
-                    for c, r in report.items()
-                    if r["exploitability_s"] is not None
-                )
-            )
+            progress("best-response gains: " + format_gains(report))
     solution.stats.update(
         build_s=game.build_s + solvers.build_s,
         start_s=start_s,

@@ -49,3 +49,14 @@ def verify_equilibrium(
     solution.meta["verification"] = report
     solution.meta["exploitability_s"] = {c: r["exploitability_s"] for c, r in report.items()}
     return report, responses
+
+
+def format_gains(report: dict[str, dict]) -> str:
+    """One line of every car's best-response gain [ms] from a verification report
+    (a Stackelberg leader's marked, since it need not vanish)."""
+    parts = []
+    for car, entry in report.items():
+        gain = entry["exploitability_s"]
+        text = f"{car} {gain * 1e3:.3f} ms" if gain is not None else f"{car} n/a"
+        parts.append(text + (" (leader)" if entry.get("must_vanish") is False else ""))
+    return ", ".join(parts)
