@@ -5,7 +5,11 @@ Public API (short on purpose):
 * :func:`load_track` - a circuit by name or path (built-in, ``F1_MARL_TRACKS``, cache);
 * :func:`load_vehicle` - vehicle parameters from a preset with overrides;
 * :func:`load_scenario` - a race set-up (``envs/*.toml``);
+* :func:`parallel_env`, :func:`env` - the PettingZoo environments (parallel, AEC);
+* :func:`solve` - a single-car problem or a game of a scenario (``f1_marl.games``).
 """
+
+from typing import Any
 
 from f1_marl.errors import (
     F1MarlError,
@@ -18,6 +22,36 @@ from f1_marl.scenario import Scenario, load_scenario
 from f1_marl.vehicle import VehicleParams, load_vehicle
 
 __version__ = "0.1.0"
+
+_GAMES = ("single", "nash", "stackelberg", "refined", "ibr")
+
+
+def solve(game: str = "nash", scenario: str | Scenario = "default", **kwargs: Any) -> Any:
+    """Solve ``game`` on ``scenario`` (a name, path or Scenario): ``single`` (first car,
+    or ``car=``), ``nash``, ``stackelberg`` (``leader=``, default the first car),
+    ``refined`` (a RefinedSet), ``ibr``; ``kwargs`` go to the solver function."""
+    scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if game == "single":
+        from f1_marl.games.single import solve_single
+
+        return solve_single(scenario, **kwargs)
+    if game == "nash":
+        from f1_marl.games.nash import solve_nash
+
+        return solve_nash(scenario, **kwargs)
+    if game == "stackelberg":
+        from f1_marl.games.stackelberg import solve_stackelberg
+
+        return solve_stackelberg(scenario, kwargs.pop("leader", scenario.cars[0].name), **kwargs)
+    if game == "refined":
+        from f1_marl.games.refine import solve_refined
+
+        return solve_refined(scenario, **kwargs)
+    if game == "ibr":
+        from f1_marl.games.ibr import iterated_best_response
+
+        return iterated_best_response(scenario, **kwargs)
+    raise ValueError(f"unknown game {game!r}; known: {_GAMES}")
 
 
 def __getattr__(name: str):
@@ -49,4 +83,5 @@ __all__ = [
     "Mesh",
     "parallel_env",
     "env",
+    "solve",
 ]

@@ -18,8 +18,17 @@ def test_solve_single_json(tmp_path, capsys):
     code = main(["solve", "single", "--n", "60", "--out", str(tmp_path), "--json", "--quiet"])
     result = _last_json(capsys)
     assert code == 0
-    for key in ("status", "converged", "lap_time_s", "solve_s", "build_s", "iterations",
-                "n_var", "n_con", "solution"):
+    for key in (
+        "status",
+        "converged",
+        "lap_time_s",
+        "solve_s",
+        "build_s",
+        "iterations",
+        "n_var",
+        "n_con",
+        "solution",
+    ):
         assert key in result
     assert result["converged"] is True and result["status"] == "Solve_Succeeded"
     assert set(result["lap_time_s"]) == {"A"}
@@ -34,8 +43,23 @@ def test_solve_single_json(tmp_path, capsys):
 
 
 def test_solve_nash_json_with_gap_and_energy_target(tmp_path, capsys):
-    code = main(["solve", "nash", "--n", "40", "--gap", "0.6", "--energy-target", "B=-0.5",
-                 "--out", str(tmp_path), "--json", "--quiet", "--no-plot"])
+    code = main(
+        [
+            "solve",
+            "nash",
+            "--n",
+            "40",
+            "--gap",
+            "0.6",
+            "--energy-target",
+            "B=-0.5",
+            "--out",
+            str(tmp_path),
+            "--json",
+            "--quiet",
+            "--no-plot",
+        ]
+    )
     result = _last_json(capsys)
     assert code == 0 and result["converged"]
     assert set(result["lap_time_s"]) == {"A", "B"} and set(result["exploitability_s"]) == {"A", "B"}
@@ -60,3 +84,12 @@ def test_bad_input_is_a_clear_error(tmp_path, capsys):
     assert json.loads(captured.out.strip().splitlines()[-1])["converged"] is False
     with pytest.raises(SystemExit):
         main(["solve", "nash", "--energy-target", "B:-1"])
+
+
+def test_top_level_solve():
+    import f1_marl
+
+    sol = f1_marl.solve("single", f1_marl.load_scenario(mesh_n=40))
+    assert sol.converged and sol.kind == "single"
+    with pytest.raises(ValueError, match="unknown game"):
+        f1_marl.solve("poker")
