@@ -84,6 +84,8 @@ def test_bad_input_is_a_clear_error(tmp_path, capsys):
     assert json.loads(captured.out.strip().splitlines()[-1])["converged"] is False
     with pytest.raises(SystemExit):
         main(["solve", "nash", "--energy-target", "B:-1"])
+    assert main(["solve", "single", "--linear-solver", "ma99", "--out", str(tmp_path)]) == 1
+    assert "rejected its options" in capsys.readouterr().err
 
 
 def test_top_level_solve():

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import io
-import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -124,17 +122,22 @@ def compile_nlp(
     """Build the IPOPT solver for ``min f(x, p) s.t. lbg <= g(x, p) <= ubg, lbx <= x <= ubx``."""
     t0 = time.perf_counter()
     nlp = {"x": x, "p": p, "f": f, "g": g}
-    solver = ca.nlpsol(
-        name,
-        "ipopt",
-        nlp,
-        {
-            "ipopt": options.ipopt_options(),
-            "print_time": False,
-            "error_on_fail": False,
-            "record_time": True,
-        },
-    )
+    settings = {
+        "ipopt": options.ipopt_options(),
+        "print_time": False,
+        "error_on_fail": False,
+        "record_time": True,
+    }
+    try:
+        solver = ca.nlpsol(name, "ipopt", nlp, settings)
+    except RuntimeError as exc:  # IPOPT rejected an option while CasADi set it up
+        if "Invalid options" not in str(exc):
+            raise
+        raise SolverError(
+            f"IPOPT rejected its options (linear_solver={options.linear_solver!r}, extra "
+            f"{options.extra}); IPOPT printed which and the valid settings above",
+            status="Invalid_Option",
+        ) from None
     return CompiledNlp(
         solver=solver,
         n_var=int(x.shape[0]),
@@ -225,6 +228,15 @@ def raise_if_failed(result: NlpResult, what: str, solution: Any = None) -> None:
     solve converged."""
     if result.success:
         return
+    if result.status == "Invalid_Option":
+        raise SolverError(
+            f"{what}: IPOPT refused its options (status Invalid_Option), e.g. a linear solver"
+            " this IPOPT does not have (CasADi's bundled IPOPT has 'mumps' and 'spral'; HSL"
+            " solvers need libhsl)",
+            status=result.status,
+            result=result,
+            solution=solution,
+        )
     raise SolverError(
         f"{what}: IPOPT did not converge (status {result.status}, "
         f"{result.iterations} iterations); the last iterate is kept in error.result"
@@ -233,32 +245,3 @@ def raise_if_failed(result: NlpResult, what: str, solution: Any = None) -> None:
         result=result,
         solution=solution,
     )
-
-
-def available_linear_solvers() -> list[str]:
-    """Linear solvers this IPOPT can load (tested by a tiny solve each)."""
-    x = ca.SX.sym("x")
-    found = []
-    for name in ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "spral"):
-        silent = io.StringIO()
-        old = sys.stdout
-        try:
-            sys.stdout = silent
-            s = ca.nlpsol(
-                "probe",
-                "ipopt",
-                {"x": x, "f": (x - 1) ** 2},
-                {
-                    "ipopt": {"linear_solver": name, "print_level": 0, "sb": "yes"},
-                    "print_time": False,
-                    "error_on_fail": False,
-                },
-            )
-            s(x0=0)
-            if s.stats().get("return_status") == "Solve_Succeeded":
-                found.append(name)
-        except RuntimeError:
-            pass
-        finally:
-            sys.stdout = old
-    return found
