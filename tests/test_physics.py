@@ -223,6 +223,12 @@ def test_wake_only_behind_and_collision():
 def test_mguk_inverse():
     P_k = np.linspace(-2e5, 2e5, 101)
     np.testing.assert_allclose(ph.mguk_mech_power(ph.mguk_dc_power(P_k, P), P), P_k, rtol=1e-10)
+    from f1_marl.physics.powertrain import mguk_dc_power_for_internal
+
+    P_i = ph.internal_battery_power(P_k, P)
+    np.testing.assert_allclose(
+        mguk_dc_power_for_internal(P_i, P), ph.mguk_dc_power(P_k, P), rtol=1e-9, atol=1e-6
+    )
 
 
 def _top_speed(p) -> float:

@@ -31,7 +31,7 @@ from f1_marl.ocp.car_solver import make_car_solution
 from f1_marl.ocp.kkt import KKTBlock, kkt_block
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
-from f1_marl.ocp.transcription import AgentProblem, build_agent_problem
+from f1_marl.ocp.transcription import AgentProblem, build_agent_problem, car_variables
 from f1_marl.scenario import Scenario
 
 
@@ -201,18 +201,12 @@ class GameNLP:
     def pack(self, cars: dict[str, CarSolution], *, with_multipliers: bool = True) -> np.ndarray:
         """Outer start point from car solutions in the best-response layout (multipliers
         of followers mapped into lam, mu; zeros where a car has none)."""
-        from f1_marl.ocp.transcription import pack_variables
-
         z = np.zeros(self.nlp.n_var)
         var = self.layout.variables
         for n in self.names:
             car = cars[n]
             pr = self.problems[n]
-            if car.w is not None and car.w.shape == (pr.w.shape[0],):
-                w = car.w
-            else:
-                w = pack_variables(pr, car.states, np.vstack([car.controls, car.F_acc]))
-            z[var[f"w_{n}"].slice] = np.clip(w, pr.lbw, pr.ubw)
+            z[var[f"w_{n}"].slice] = np.clip(car_variables(pr, car), pr.lbw, pr.ubw)
         for n in self.followers:
             car, b = cars[n], self.blocks[n]
             if (

@@ -12,7 +12,12 @@ import numpy as np
 from f1_marl.ocp.guess import quasi_steady_guess
 from f1_marl.ocp.solution import CarSolution
 from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
-from f1_marl.ocp.transcription import AgentProblem, build_agent_problem, pack_variables
+from f1_marl.ocp.transcription import (
+    AgentProblem,
+    build_agent_problem,
+    car_variables,
+    pack_variables,
+)
 from f1_marl.scenario import Scenario
 
 #: Fixed trajectories of other cars: name -> (t at the N nodes [s], y at the N nodes [m]).
@@ -108,10 +113,7 @@ class CarSolver:
     def start_from(self, car: CarSolution, with_multipliers: bool = True) -> StartPoint:
         """Start point from a car solution on the same mesh (its multipliers too, when it
         has them for this problem's layout and ``with_multipliers``)."""
-        if car.w is not None and car.w.shape == (self.problem.w.shape[0],):
-            w = car.w
-        else:
-            w = pack_variables(self.problem, car.states, np.vstack([car.controls, car.F_acc]))
+        w = car_variables(self.problem, car)
         lam_ok = (
             with_multipliers
             and car.lam_x is not None

@@ -109,7 +109,6 @@ class AgentProblem:
     g: ca.SX
     lbg: np.ndarray
     ubg: np.ndarray
-    h_blocks: list[ConstraintBlock] = field(default_factory=list)
     g_blocks: list[ConstraintBlock] = field(default_factory=list)
     w_map: VariableMap | None = None
     wake_x: ca.SX | None = None  # C_x_int at the N-1 interval starts (expressions)
@@ -345,7 +344,6 @@ def build_agent_problem(
         g=ca.vertcat(*g_rows),
         lbg=np.concatenate(lbg),
         ubg=np.concatenate(ubg),
-        h_blocks=[ConstraintBlock("dynamics", 0, 7 * (n - 1))],
         g_blocks=g_blocks,
         w_map=VariableMap(*(np.array(c) for c in zip(*where, strict=True))),
         wake_x=c_x[:, :-1].T if others and wake else None,
@@ -365,13 +363,9 @@ def pack_variables(problem: AgentProblem, X: np.ndarray, U: np.ndarray) -> np.nd
     return values / m.scale
 
 
-def unpack_variables(
-    problem: AgentProblem, w: np.ndarray, p: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Unscaled states X (7 x N) and interval variables U (6 x N-1) from w and p."""
-    f = problem.functions().get("XU")
-    if f is None:
-        f = ca.Function("XU", [problem.w, problem.p], [problem.X, problem.U])
-        problem.functions()["XU"] = f
-    X, U = f(w, p)
-    return np.array(X.full()), np.array(U.full())
+def car_variables(problem: AgentProblem, car: Any) -> np.ndarray:
+    """Scaled variables w of a car solution for ``problem``: its stored solver vector
+    when it has this layout, else packed from its states and controls."""
+    if car.w is not None and car.w.shape == (problem.w.shape[0],):
+        return car.w
+    return pack_variables(problem, car.states, np.vstack([car.controls, car.F_acc]))

@@ -63,3 +63,10 @@ def pu_power_from_gearbox(P_g: Any, p: VehicleParams, ops: Any = NP) -> Any:
 def fuel_power_for(P_u: Any, P_k: Any, p: VehicleParams) -> Any:
     """Fuel power P_f [W] that makes the power-unit power P_u [W] with MGU-K power P_k [W]."""
     return (P_u - P_k + p.P_e0) / p.eta_e
+
+
+def mguk_dc_power_for_internal(P_i: Any, p: VehicleParams, ops: Any = NP) -> Any:
+    """Inverse of :func:`internal_battery_power` in terms of the MGU-K electrical power:
+    the P_kdc [W] that draws the internal battery power P_i [W] (P_i = P_b + a_b P_b^2,
+    P_b = P_kdc + P_aux), on the physical branch; defined for P_i >= -1/(4 a_b)."""
+    return 2.0 * P_i / (1.0 + ops.sqrt(1.0 + 4.0 * p.a_b * P_i)) - p.P_aux

@@ -57,7 +57,11 @@ from f1_marl.physics import (
     pu_power,
     split_longitudinal_force,
 )
-from f1_marl.physics.powertrain import fuel_power_for, pu_power_from_gearbox
+from f1_marl.physics.powertrain import (
+    fuel_power_for,
+    mguk_dc_power_for_internal,
+    pu_power_from_gearbox,
+)
 
 #: Names of the reported limits and the unit of the reported violation.
 LIMITS: dict[str, str] = {
@@ -202,11 +206,10 @@ class CarOutcome(NamedTuple):
 
 
 def kdc_for_internal_power(P_i: Any, p: Any, ops: Any) -> Any:
-    """MGU-K electrical power P_kdc [W] that draws the internal battery power P_i [W]:
-    the inverse of P_i = P_b + a_b P_b^2, P_b = P_kdc + P_aux, on its physical branch
-    (P_i below the branch's minimum -1/(4 a_b) maps to that minimum)."""
-    P_i = ops.fmax(P_i, p.pi_floor)
-    return 2.0 * P_i / (1.0 + ops.sqrt(1.0 + 4.0 * p.a_b * P_i)) - p.P_aux
+    """MGU-K electrical power P_kdc [W] that draws the internal battery power P_i [W]
+    (the physics' inverse), with P_i below its branch's minimum -1/(4 a_b) mapped to
+    that minimum."""
+    return mguk_dc_power_for_internal(ops.fmax(P_i, p.pi_floor), p, ops)
 
 
 def controls_from_normalized(
