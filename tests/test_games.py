@@ -94,6 +94,16 @@ def test_game_layout_and_multiplier_round_trip(scenario, solvers):
     np.testing.assert_allclose(back.lam_x, br.lam_x, atol=1e-12)
     np.testing.assert_allclose(back.lam_g, br.lam_g, atol=1e-12)
     np.testing.assert_allclose(back.states, br.states, rtol=1e-7)  # up to IPOPT's bound relaxation
+    # A car that kept its solo lap (its response failed) has the same variables but
+    # multipliers without the collision rows: packed as zeros, not read out of bounds.
+    solo_b = start["B"]
+    block = game.blocks["B"]
+    assert solo_b.lam_x.shape == br.lam_x.shape and solo_b.lam_g.shape != br.lam_g.shape
+    assert not block.matches_ipopt(solo_b.lam_x, solo_b.lam_g)
+    z = game.pack({"A": start["A"], "B": solo_b})
+    assert not np.any(z[game.layout.variables["mu_B"].slice])
+    with pytest.raises(ValueError, match="another layout"):
+        block.multipliers_from_ipopt(solo_b.lam_x, solo_b.lam_g)
 
 
 def test_bad_game_arguments(scenario):

@@ -223,7 +223,7 @@ class GameNLP:
                 with_multipliers
                 and car.lam_x is not None
                 and car.lam_g is not None
-                and (car.lam_x.shape == b.problem.w.shape[:1])
+                and b.matches_ipopt(car.lam_x, car.lam_g)
             ):
                 lam, mu = b.multipliers_from_ipopt(car.lam_x, car.lam_g)
                 z[var[f"lam_{n}"].slice] = lam

@@ -45,10 +45,22 @@ class KKTBlock:
         """Number of inequality rows that are variable bounds (they come first)."""
         return int(self.bound_var.size)
 
+    def matches_ipopt(self, lam_x: np.ndarray, lam_g: np.ndarray) -> bool:
+        """Whether IPOPT multipliers ``(lam_x, lam_g)`` have this problem's layout (a
+        car's solo lap has the same variables but no collision rows)."""
+        n_w = int(self.problem.w.shape[0])
+        n_hg = int(self.problem.h.shape[0]) + int(self.problem.g.shape[0])
+        return np.shape(lam_x) == (n_w,) and np.shape(lam_g) == (n_hg,)
+
     def multipliers_from_ipopt(
         self, lam_x: np.ndarray, lam_g: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """(lam, mu) from IPOPT's multipliers of the single-car NLP [h; g]."""
+        if not self.matches_ipopt(lam_x, lam_g):
+            raise ValueError(
+                f"{self.problem.name}: multipliers of another layout (lam_x "
+                f"{np.shape(lam_x)}, lam_g {np.shape(lam_g)}) for this problem"
+            )
         n_h = int(self.problem.h.shape[0])
         lam = np.asarray(lam_g[:n_h], float)
         lam_gen = np.asarray(lam_g[n_h:], float)
