@@ -46,7 +46,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
             action="append",
             default=[],
             metavar="CAR=SPEC",
-            help="one per car: nash, stackelberg:CAR, refined:CAR, single, centerline, "
+            help="one per car: nash, stackelberg:CAR, refined:CAR, single, centerline, racingline, "
             "random[:SEED], ppo:PATH, sac:PATH, rllib:PATH",
         )
         p.add_argument(

@@ -19,6 +19,7 @@ from f1_marl.physics import State, centerline_speed, external_power
 from f1_marl.physics.limits import control_bounds
 from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
 from f1_marl.scenario import Scenario
+from f1_marl.track.racing_line import RacingLine, reference_line
 
 
 @runtime_checkable
@@ -86,18 +87,53 @@ def line_feedback(v: Any, y_error: Any, phi: Any, lookahead: Any) -> Any:
     return v * v * (y_error / lookahead - 2.0 * phi) / lookahead
 
 
+#: the scripted driver's caution: less than CLOSE_GAP_S [s] behind a car that is less
+#: than CLOSE_WIDTHS y_gap_min beside it, it aims at CLOSE_SPEED of its planned speed
+CLOSE_GAP_S = 0.3
+CLOSE_WIDTHS = 1.5
+CLOSE_SPEED = 0.85
+#: m, the minimum-curvature line's distance to the limits of the car's centre: at 1.5 m
+#: the car behind (in the wake, with less grip) left the track in each of 4 races; at
+#: 2.0 m both cars finished (A 46.38 s, B 47.99 s; 1.5 m: A 45.95 s)
+RACING_LINE_MARGIN_M = 2.0
+
+
+def reference_speed(
+    mesh: Any, ref: RacingLine, plan: Any, power_fraction: float = 1.0
+) -> np.ndarray:
+    """Quasi-steady speed profile [m/s] at the N nodes along the line ``ref``, for the
+    vehicle parameters ``plan`` (the grip and power margins already applied): the
+    profile of the line's own curvature kappa / (1 - y gamma) over its own length
+    ds (1 - y gamma)."""
+    gamma = np.asarray(mesh.curvature, dtype=float)
+    if not np.any(ref.y):
+        return quasi_steady_speed(mesh.s, gamma, mesh.slope, plan, power_fraction=power_fraction)
+    stretch = 1.0 - 0.5 * (ref.y[:-1] + ref.y[1:]) * gamma  # the line's ds per centerline ds
+    s_line = np.concatenate([[0.0], np.cumsum(np.diff(mesh.s) * stretch)])
+    # kappa is the heading change per centerline metre: per metre of the line, / stretch
+    kappa = 0.5 * (ref.kappa[:-1] + ref.kappa[1:]) / stretch
+    return quasi_steady_speed(s_line, kappa, mesh.slope, plan, power_fraction=power_fraction)
+
+
 class CenterlinePolicy:
-    """A scripted driver (physical mode) with the MGU-K idle: follows a line parallel
-    to the centerline at a quasi-steady speed profile (f1_marl.ocp.guess) planned with
+    """A scripted driver (physical mode) with the MGU-K idle: follows a reference line
+    at a quasi-steady speed profile along it (f1_marl.ocp.guess) planned with
     ``power_fraction`` of the power, ``brake_margin`` of the braking grip and
     ``grip_margin`` of the lateral grip (margins for the explicit Euler step and the
     wake's downforce loss).
 
-    Line: y = 0, or, within ``follow_s`` behind another car (``info["gaps"]``),
-    ``offset`` [m] beside that car's line (on the side with more room), out of its
-    wake, 1.5 m inside the limits. Lateral: a_lat = v v_c gamma (the centerline's own)
-    minus a critically damped feedback v^2 (2 phi + (y - y_line) / L) / L with L =
-    max(``lookahead``, 3 ds) [m] (stable for the mesh's step ds). Longitudinal: the
+    Reference line (``line``): ``"centerline"`` (y = 0; spec ``centerline``) or
+    ``"min-curvature"`` (:func:`f1_marl.track.racing_line.min_curvature_line`,
+    ``margin`` [m] inside the limits; spec ``racingline``). Within ``follow_s`` behind
+    another car (``info["gaps"]``) the line is ``offset`` [m] beside that car's line
+    (on the side with more room), out of its wake, 1.5 m inside the limits, with the
+    reference line's heading and curvature (``offset`` None: it stays on its line;
+    the ``racingline`` spec, since on a line that crosses the track the side with
+    more room flips and the swerve put the car off track). Lateral:
+    a_lat = v v_c kappa_ref (v times the line's yaw rate; v v_c gamma on the
+    centerline) plus a critically damped feedback
+    v^2 ((y_line - y) / L - 2 (phi - phi_ref)) / L with L = max(``lookahead``, 3 ds)
+    [m] (stable for the mesh's step ds). Longitudinal: the
     propulsive power that reaches the profile's speed at the next node (fuel above the
     engine's drag, brake below), scaled by sqrt(1 - C_z) in a wake (``info["wake"]``:
     the grip left) and by 0.85 when less than ``min_gap_s`` behind a car not clear
@@ -116,8 +152,10 @@ class CenterlinePolicy:
         grip_margin: float = 0.9,
         lookahead: float = 25.0,
         follow_s: float = 1.5,
-        offset: float = 2.5,
-        min_gap_s: float = 0.3,
+        offset: float | None = 2.5,
+        min_gap_s: float = CLOSE_GAP_S,
+        line: str = "centerline",
+        margin: float = RACING_LINE_MARGIN_M,
     ) -> None:
         for name, value in (
             ("power_fraction", power_fraction),
@@ -126,14 +164,14 @@ class CenterlinePolicy:
         ):
             if not 0 < value <= 1:
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")
-        if lookahead <= 0 or follow_s < 0 or offset < 0 or min_gap_s < 0:
+        if lookahead <= 0 or follow_s < 0 or (offset or 0.0) < 0 or min_gap_s < 0:
             raise ValueError("lookahead must be > 0 m; follow_s, offset, min_gap_s >= 0")
         mesh = scenario.mesh()
         self.car = car
         self.params = p = scenario.car(car).params
         self.lookahead = float(lookahead)
         self.follow_s = float(follow_s)
-        self.offset = float(offset)
+        self.offset = None if offset is None else float(offset)
         self.min_gap_s = float(min_gap_s)
         self._ds = np.asarray(mesh.ds, dtype=float)
         self._gamma = np.asarray(mesh.curvature, dtype=float)
@@ -150,9 +188,9 @@ class CenterlinePolicy:
             alpha1=grip_margin * p.alpha1,
             alpha0=grip_margin * p.alpha0,
         )
-        self._v_target = quasi_steady_speed(
-            mesh.s, mesh.curvature, mesh.slope, plan, power_fraction=power_fraction
-        )
+        self.line = line
+        self.reference = self._ref = reference_line(mesh, p.w_car, line, margin)
+        self.v_target = self._v_target = reference_speed(mesh, self._ref, plan, power_fraction)
 
     def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """Controls [SI] for the state ``info["state"]`` at node ``info["node"]``."""
@@ -160,7 +198,12 @@ class CenterlinePolicy:
         k = int(info["node"])
         x = State(**info["state"])
         gamma, ds = self._gamma[k], self._ds[k]
-        y_line, close = 0.0, False
+        ref = self._ref
+        # the step's mean: over a long step (a coarse mesh) the node's own values lag
+        y_line = float(0.5 * (ref.y[k] + ref.y[k + 1]))
+        phi_ref = float(0.5 * (ref.phi[k] + ref.phi[k + 1]))
+        turn = float(0.5 * (ref.kappa[k] + ref.kappa[k + 1] - ref.gamma[k] - ref.gamma[k + 1]))
+        close = False
         ahead = [
             (t_gap, y_gap)
             for t_gap, y_gap in info.get("gaps", {}).values()
@@ -168,16 +211,21 @@ class CenterlinePolicy:
         ]
         if ahead:
             t_gap, y_gap = min(ahead)
-            y_other = x.y - y_gap
-            right = self._y_max[k] - y_other >= y_other - self._y_min[k]
-            y_line = y_other + (self.offset if right else -self.offset)
-            y_line = min(max(y_line, self._y_min[k] + 1.5), self._y_max[k] - 1.5)
-            close = t_gap < self.min_gap_s and abs(y_gap) < 1.5 * p.y_gap_min
+            if self.offset is not None:
+                y_other = x.y - y_gap
+                right = self._y_max[k] - y_other >= y_other - self._y_min[k]
+                y_line = y_other + (self.offset if right else -self.offset)
+                y_line = min(max(y_line, self._y_min[k] + 1.5), self._y_max[k] - 1.5)
+            close = t_gap < self.min_gap_s and abs(y_gap) < CLOSE_WIDTHS * p.y_gap_min
         v_c = float(centerline_speed(x.v, x.y, x.phi, gamma))
         L = max(self.lookahead, 3.0 * ds)
-        a_lat = x.v * v_c * gamma + line_feedback(x.v, y_line - x.y, x.phi, L)
+        a_lat = (
+            x.v * v_c * gamma
+            + x.v * v_c * turn
+            + line_feedback(x.v, y_line - x.y, x.phi - phi_ref, L)
+        )
         c_z = float(info.get("wake", {}).get("C_z", 0.0))
-        v_goal = self._v_target[k + 1] * math.sqrt(1.0 - c_z) * (0.85 if close else 1.0)
+        v_goal = self._v_target[k + 1] * math.sqrt(1.0 - c_z) * (CLOSE_SPEED if close else 1.0)
         P_ext = float(external_power(x.v, a_lat, 0.0, self._theta[k], p))
         P_p = P_ext + p.m * x.v * v_c * (v_goal - x.v) / ds
         P_f, P_brk = fuel_and_brake_for(P_p, 0.0, p, P_g_max=self._pg_peak)

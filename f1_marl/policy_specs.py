@@ -9,6 +9,7 @@ spec                      driver
 ``refined:CAR``           the refined Stackelberg game (algorithm 1) with CAR leading
 ``single``                the car's solo optimum (minimum lap alone) replayed
 ``centerline``            the scripted :class:`~f1_marl.policies.CenterlinePolicy`
+``racingline``            the same scripted driver on the minimum-curvature line
 ``random`` / ``random:S``  uniform random normalized actions (seed S)
 ``ppo:PATH`` / ``sac:PATH``  a saved model folder (:mod:`f1_marl.rl.saved`)
 ``rllib:PATH``            an RLlib policy folder (:mod:`f1_marl.distributed.rllib_policy`)
@@ -48,8 +49,11 @@ from f1_marl.policies import (
 from f1_marl.scenario import Scenario, scenario_to_dict
 
 SPEC_KINDS = (
-    "nash", "stackelberg", "refined", "single", "centerline", "random", "ppo", "sac", "rllib"
+    "nash", "stackelberg", "refined", "single", "centerline", "racingline", "random", "ppo", "sac",
+    "rllib",
 )
+#: the scripted drivers' specs and their reference lines (CenterlinePolicy ``line``)
+SCRIPTED = {"centerline": "centerline", "racingline": "min-curvature"}
 REPLAY_KINDS = ("nash", "stackelberg", "refined", "single")
 Progress = Callable[[str], None]
 
@@ -84,7 +88,7 @@ def parse_spec(text: str) -> tuple[str, str]:
     if kind in ("stackelberg", "refined", "ppo", "sac", "rllib") and not arg:
         what = "a leading car" if kind in ("stackelberg", "refined") else "a model folder"
         raise PolicySpecError(f"policy spec {text!r}: {kind} needs {what} ({kind}:...)")
-    if kind in ("nash", "single", "centerline") and arg:
+    if kind in ("nash", "single", "centerline", "racingline") and arg:
         raise PolicySpecError(f"policy spec {text!r}: {kind} takes no argument")
     return kind, arg
 
@@ -99,8 +103,10 @@ def resolve(spec: str, car: str, scenario: Scenario, *, progress: Progress | Non
         return Driver(
             spec, car, ReplayPolicy(solution, car), solution, start_of(solution, [car])[car]
         )
-    if kind == "centerline":
-        return Driver(spec, car, CenterlinePolicy(scenario, car))
+    if kind in SCRIPTED:
+        line = SCRIPTED[kind]
+        offset = 2.5 if line == "centerline" else None
+        return Driver(spec, car, CenterlinePolicy(scenario, car, line=line, offset=offset))
     if kind == "random":
         try:
             seed = int(arg) if arg else None
@@ -246,13 +252,13 @@ def batched_drivers(
 ) -> dict[str, BatchedReplay | BatchedPolicy]:
     """Opponents for :class:`~f1_marl.env.vec_env.F1VecEnv` from ``{car: spec}``:
     replays (equilibria, solo optimum), learned models and random drivers. The scripted
-    ``centerline`` drives one race at a time (use :class:`~f1_marl.env.SingleCarEnv`)."""
+    ``centerline`` and ``racingline`` drive one race at a time (use :class:`~f1_marl.env.SingleCarEnv`)."""
     out: dict[str, BatchedReplay | BatchedPolicy] = {}
     for car, spec in specs.items():
         kind, arg = parse_spec(spec)
-        if kind == "centerline":
+        if kind in SCRIPTED:
             raise PolicySpecError(
-                f"opponent {car}={spec!r}: the scripted centerline driver is not batched; "
+                f"opponent {car}={spec!r}: the scripted drivers are not batched; "
                 "use a replay (nash, single, ...), a model or random, or SingleCarEnv"
             )
         driver = resolve(spec, car, scenario, progress=progress)

@@ -39,6 +39,7 @@ ROWS = (
     ("Nash vs Nash", {"A": "nash", "B": "nash"}, None),
     ("Stackelberg A leads (refined)", {"A": "refined:A", "B": "refined:A"}, None),
     ("scripted centerline pair", {"A": "centerline", "B": "centerline"}, None),
+    ("scripted racing-line pair", {"A": "racingline", "B": "racingline"}, None),
     ("PPO self-play", {"A": "ppo:baselines/ppo-selfplay", "B": "ppo:baselines/ppo-selfplay"}, None),
     ("Nash A vs PPO B", {"A": "nash", "B": "ppo:baselines/ppo-vs-nash"}, None),
     ("SAC single car A", {"A": "sac:baselines/sac-single"}, "baselines/sac-single"),

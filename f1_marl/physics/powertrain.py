@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from f1_marl.physics.ops import NP
 from f1_marl.vehicle import VehicleParams
 
@@ -80,14 +82,22 @@ def mguk_dc_power_for_internal(P_i: Any, p: VehicleParams, ops: Any = NP) -> Any
 
 
 def fuel_and_brake_for(
-    P_p: float, P_k: float, p: VehicleParams, *, P_g_max: float = math.inf
-) -> tuple[float, float]:
-    """Split of a wanted net propulsive power P_p [W] (floats) at MGU-K power P_k [W]
-    into fuel and brake power (P_f, P_brk) [W]: above the coasting power (fuel off,
-    the engine's drag only) by fuel alone, its gearbox power capped at ``P_g_max`` [W]
-    and P_f at [0, P_f_max]; below it by brake alone, capped at P_brk_max."""
+    P_p: Any, P_k: Any, p: VehicleParams, *, P_g_max: float = math.inf
+) -> tuple[Any, Any]:
+    """Split of a wanted net propulsive power P_p [W] at MGU-K power P_k [W] into fuel
+    and brake power (P_f, P_brk) [W]: above the coasting power (fuel off, the engine's
+    drag only) by fuel alone, its gearbox power capped at ``P_g_max`` [W] and P_f at
+    [0, P_f_max]; below it by brake alone, capped at P_brk_max. Floats give floats;
+    arrays (the RL "racing" action map's rows) give arrays."""
+    if np.ndim(P_p) == 0 and np.ndim(P_k) == 0:
+        P_coast = gearbox_power(pu_power(0.0, P_k, p), p)
+        if P_p >= P_coast:
+            P_u = pu_power_from_gearbox(min(P_p, P_g_max), p)
+            return min(max(float(fuel_power_for(P_u, P_k, p)), 0.0), p.P_f_max), 0.0
+        return 0.0, min(P_coast - P_p, p.P_brk_max)
+    P_p, P_k = np.broadcast_arrays(np.asarray(P_p, float), np.asarray(P_k, float))
     P_coast = gearbox_power(pu_power(0.0, P_k, p), p)
-    if P_p >= P_coast:
-        P_u = pu_power_from_gearbox(min(P_p, P_g_max), p)
-        return min(max(float(fuel_power_for(P_u, P_k, p)), 0.0), p.P_f_max), 0.0
-    return 0.0, min(P_coast - P_p, p.P_brk_max)
+    drive = P_p >= P_coast
+    P_u = pu_power_from_gearbox(np.minimum(np.where(drive, P_p, P_coast), P_g_max), p)
+    P_f = np.clip(fuel_power_for(P_u, P_k, p), 0.0, p.P_f_max)
+    return np.where(drive, P_f, 0.0), np.where(drive, 0.0, np.minimum(P_coast - P_p, p.P_brk_max))

@@ -15,7 +15,19 @@ symmetric track), which :class:`LineLaw` turns into the env's lateral action fro
 car's own raw observation. Why: the env's lateral action steers relative to the
 centerline's heading, so a wide line takes a long coordinated sequence of lateral
 actions that a Gaussian policy rarely explores; a target position is one action held.
-The mapping needs the raw (un-normalized) observation of each row: ``MappedActions``
+``"racing"``: three RESIDUAL actions around the scripted ``racingline`` driver
+(:class:`f1_marl.policies.CenterlinePolicy` on the minimum-curvature line): a speed
+residual r (the speed goal is v_ref (1 + ``RACING_SPEED_RANGE`` r) with v_ref that
+driver's planned speed at the next node, reached by its longitudinal law: the
+propulsive power that gets there in one step, split into fuel and brake),
+the MGU-K as in ``"pedal"``, and an offset o from the reference line (the position
+goal is y_ref + ``RACING_OFFSET_M`` o, within the limits), steered onto with the
+line's own heading and curvature as feed-forward. Why: with the ``"line"`` map the
+learner plateaued at a near-centerline lap (50.6 s on a 41.25 s circuit) because the
+wide line is a coordinated swing of the target over ~100 m that the retirement
+penalty makes costly to explore; at zero residual this map drives the racing line
+(45.9 s, every lap finished), so exploration starts from a fast, safe lap.
+The ``"line"`` and ``"racing"`` maps need the raw (un-normalized) observation of each row: ``MappedActions``
 keeps it, and :class:`f1_marl.rl.saved.LearnedPolicy` passes it at evaluation; both
 call :func:`to_env_actions`, the one implementation.
 """
@@ -23,22 +35,62 @@ call :func:`to_env_actions`, the one implementation.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, V_SCALE
+from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GAP_SCALE, V_SCALE
 from f1_marl.errors import F1MarlError
-from f1_marl.policies import line_feedback
+from f1_marl.physics import centerline_speed, dec_force_max, external_power, mguk_mech_power
+from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
+from f1_marl.policies import (
+    CLOSE_GAP_S,
+    CLOSE_SPEED,
+    CLOSE_WIDTHS,
+    RACING_LINE_MARGIN_M,
+    line_feedback,
+)
+from f1_marl.rl.config import ACTION_MAPS
 
-ACTION_MAPS = ("env", "pedal", "line")
+#: the maps whose lateral action comes from :class:`LineLaw` (raw observations needed)
+LAW_MAPS = ("line", "racing")
+#: the ``"racing"`` map's residual ranges: speed goal v_ref (1 + 0.1 r), so that the
+#: learner can exceed the plan's margins (grip 0.9, braking 0.7) or back off; position
+#: goal y_ref + 2 m o, the reference's distance to the limits (its margin). Why 0.1:
+#: per-step exploration noise on the speed goal is rectified where the brakes saturate
+#: (a noisy goal above v cuts the braking, one below cannot add to it); with residual
+#: noise N(0, 0.22) on all three actions 16 of 16 pairs finished at 0.1, 14 of 16 at
+#: 0.15; with N(0, 0.37) 11 of 16 at 0.1, 16 of 16 at 0.05 (docs/benchmarks.md)
+RACING_SPEED_RANGE = 0.1
+RACING_OFFSET_M = 2.0
+
 #: m, the line law's shortest spatial time constant L (saved with a model as
 #: meta.json's line_lookahead_m). Why 20 m: with the learner's initial exploration
 #: noise (target ~ N(0, 0.6) each step) on the centerline's speed profile, 16 of 16
 #: laps finish at 20 m, 10 of 16 at 15 m and 3 of 16 at 10 m (the pedal map: 0 of 16).
 LINE_LOOKAHEAD_M = 20.0
+
+
+def racing_settings() -> dict[str, float]:
+    """The ``"racing"`` map's constants, saved with a model (meta.json ``racing``)."""
+    return {
+        "speed_range": RACING_SPEED_RANGE,
+        "offset_m": RACING_OFFSET_M,
+        "margin_m": RACING_LINE_MARGIN_M,
+    }
+
+
+def check_racing_settings(saved: object, where: str) -> None:
+    """Raise unless a model's saved ``"racing"`` constants are this version's (a model
+    trained with other constants would be driven by another map)."""
+    now = racing_settings()
+    if saved != now:
+        raise ActionMapError(
+            f"{where}: the model's 'racing' map constants {saved!r} differ from this "
+            f"version's {now!r}"
+        )
 
 
 class ActionMapError(F1MarlError, ValueError):
@@ -48,10 +100,63 @@ class ActionMapError(F1MarlError, ValueError):
 
 def action_size(mapping: str) -> int:
     """Number of learner actions of ``mapping``."""
-    sizes = {"env": 4, "pedal": 3, "line": 3}
+    sizes = {"env": 4, "pedal": 3, "line": 3, "racing": 3}
     if mapping not in sizes:
         raise ActionMapError(f"action map must be one of {ACTION_MAPS}, got {mapping!r}")
     return sizes[mapping]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The ``"racing"`` map's reference at the N mesh nodes, for one car's constants:
+    the left limit of the car's centre ``y_min`` [m], the line's place above it
+    ``y_left`` = y_ref - y_min [m], the usable
+    width ``width`` = y_max - y_min [m], heading ``phi`` [rad], the line's curvature
+    beyond the centerline's ``turn`` = kappa_ref - gamma and the centerline's ``gamma``
+    [1/m], the planned speed ``v`` [m/s] (the scripted ``racingline`` driver's), and
+    the car's width and least lateral gap [m] (for the driver's caution behind a car),
+    the mesh steps ``ds`` [m] and slopes ``theta`` [rad] per interval, the car's
+    ``params`` and its gearbox cap ``pg_peak`` [W] (the scripted driver's)."""
+
+    y_min: np.ndarray
+    y_left: np.ndarray
+    width: np.ndarray
+    phi: np.ndarray
+    turn: np.ndarray
+    gamma: np.ndarray
+    v: np.ndarray
+    w_car: float
+    y_gap_min: float
+    ds: np.ndarray
+    theta: np.ndarray
+    params: object
+    pg_peak: float
+
+    @classmethod
+    def for_car(cls, scenario, car: str) -> Reference:
+        """The reference of ``car`` in ``scenario`` (its scripted racing-line plan)."""
+        from f1_marl.policies import CenterlinePolicy
+
+        driver = CenterlinePolicy(
+            scenario, car, line="min-curvature", margin=RACING_LINE_MARGIN_M, offset=None
+        )
+        ref = driver.reference
+        y_min, y_max = scenario.mesh().y_bounds(driver.params.w_car)
+        return cls(
+            y_min=np.asarray(y_min),
+            y_left=np.asarray(ref.y - y_min),
+            width=np.asarray(y_max - y_min),
+            phi=np.asarray(ref.phi),
+            turn=np.asarray(ref.kappa - ref.gamma),
+            gamma=np.asarray(ref.gamma),
+            v=np.asarray(driver.v_target),
+            w_car=float(driver.params.w_car),
+            y_gap_min=float(driver.params.y_gap_min),
+            ds=np.asarray(scenario.mesh().ds, dtype=float),
+            theta=np.asarray(scenario.mesh().slope, dtype=float),
+            params=driver.params,
+            pg_peak=0.99 * gearbox_peak_power(driver.params),
+        )
 
 
 @dataclass(frozen=True)
@@ -72,7 +177,8 @@ class LineLaw:
 
     ``phi_max``, ``m``, ``alpha0..2`` (the grip polynomial) per row, broadcast over
     the rows of a batch; ``room_index``: where the preview-0 triple starts; ``s_nodes``
-    [m] the mesh nodes, ``lookahead_m`` [m] L per interval.
+    [m] the mesh nodes, ``lookahead_m`` [m] L per interval; ``reference`` the
+    ``"racing"`` map's (None for ``"line"``).
     """
 
     room_index: int
@@ -82,6 +188,8 @@ class LineLaw:
     phi_max: np.ndarray
     m: np.ndarray
     alpha: np.ndarray  # (3, rows or 1): alpha0, alpha1, alpha2
+    reference: Reference | None = None
+    n_others: int = 1
 
     @classmethod
     def for_cars(
@@ -104,6 +212,7 @@ class LineLaw:
         room = len(OWN_FEATURES) + 4 * (n_cars - 1) + 3 * preview.index(0.0) + 1
         return cls(
             room_index=room,
+            n_others=n_cars - 1,
             length_m=float(s_nodes[-1]),
             s_nodes=np.asarray(s_nodes, dtype=np.float64),
             lookahead_m=np.maximum(float(lookahead_m), 3.0 * np.diff(s_nodes)),
@@ -118,24 +227,80 @@ class LineLaw:
         scenario,
         learners: Sequence[str] | None = None,
         lookahead_m: float = LINE_LOOKAHEAD_M,
+        mapping: str = "line",
     ) -> LineLaw:
-        """The law for a batch whose rows cycle over ``learners`` (default: every car
-        of ``scenario``) as in :class:`F1VecEnv`; one row set for cars that share
-        their constants, so that a batch of any length works then."""
+        """The law of ``mapping`` (``"line"`` or ``"racing"``) for a batch whose rows
+        cycle over ``learners`` (default: every car of ``scenario``) as in
+        :class:`F1VecEnv`; one row set for cars that share their constants, so that a
+        batch of any length works then (``"racing"`` needs that: one reference)."""
+        if mapping not in LAW_MAPS:
+            raise ActionMapError(f"no line law for the action map {mapping!r}")
         mesh = scenario.mesh()
         names = list(learners or scenario.car_names)
         params = [scenario.car(c).params for c in names]
         key = [(p.phi_max, p.m, p.alpha0, p.alpha1, p.alpha2) for p in params]
         if len(set(key)) == 1:
             params = params[:1]
-        return cls.for_cars(
+        if mapping == "racing" and any(p != params[0] for p in params):
+            raise ActionMapError(
+                f"the 'racing' action map needs learners of one vehicle: {names} differ"
+            )
+        law = cls.for_cars(
             params, len(scenario.car_names), np.asarray(mesh.s), lookahead_m=lookahead_m
         )
+        if mapping == "racing":
+            law = replace(law, reference=Reference.for_car(scenario, names[0]))
+        return law
 
     def lateral(self, target: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """The env's lateral action (n,) for targets (n,) in [-1, 1] and raw
-        observations (n, size) of the same rows."""
+        observations (n, size) of the same rows (the ``"line"`` map)."""
+        return self._steer(obs, target=target)[0]
+
+    def racing(
+        self, actions: np.ndarray, obs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ``"racing"`` map's normalized (throttle, brake, lateral) (n,) each for
+        residuals ``actions`` (n, 3) in [-1, 1] (speed, MGU-K, offset) and raw
+        observations (n, size): the scripted driver's longitudinal law (the propulsive
+        power that reaches the speed goal at the next node, fuel above the engine's
+        drag, brake below; at the learner's MGU-K power)."""
+        if self.reference is None:
+            raise ActionMapError("the 'racing' action map needs a law with its reference")
+        lateral, node, v, a_lat, v_c = self._steer(obs, offset=actions[:, 2])
+        ref = self.reference
+        p = ref.params
         obs = np.asarray(obs, dtype=np.float64)
+        plan = ref.v[np.minimum(node + 1, ref.v.size - 1)] * np.sqrt(1.0 - obs[:, 10])
+        close = np.zeros(obs.shape[0], dtype=bool)
+        for j in range(self.n_others):  # the scripted driver's caution behind a car
+            t_gap, y_gap, racing = (obs[:, len(OWN_FEATURES) + 4 * j + i] for i in (0, 1, 3))
+            close |= (racing > 0.5) & (t_gap > 0.0) & (t_gap * T_GAP_SCALE < CLOSE_GAP_S) & (
+                np.abs(y_gap) * ref.w_car < CLOSE_WIDTHS * ref.y_gap_min
+            )
+        plan = np.where(close, CLOSE_SPEED * plan, plan)
+        goal = plan * (1.0 + RACING_SPEED_RANGE * actions[:, 0])
+        step = np.minimum(node, ref.ds.size - 1)
+        mguk = actions[:, 1]
+        P_kdc = np.where(mguk >= 0.0, mguk * p.P_kdc_max, -mguk * p.P_kdc_min)
+        P_k = mguk_mech_power(P_kdc, p)
+        P_p = external_power(v, a_lat, 0.0, ref.theta[step], p) + p.m * v * v_c * (
+            goal - v
+        ) / ref.ds[step]
+        P_f, P_brk = fuel_and_brake_for(P_p, P_k, p, P_g_max=ref.pg_peak)
+        brake_max = np.minimum(p.P_brk_max, v * dec_force_max(v, p))
+        throttle = np.clip(2.0 * P_f / p.P_f_max - 1.0, -1.0, 1.0)
+        brake = np.clip(2.0 * P_brk / np.maximum(brake_max, 1e-9) - 1.0, -1.0, 1.0)
+        return throttle, brake, lateral
+
+    def _steer(
+        self, obs: np.ndarray, *, target: np.ndarray | None = None, offset: np.ndarray | None = None
+    ) -> tuple[np.ndarray, ...]:
+        """(lateral action, node, v, a_lat beyond v v_c gamma, v_c) of the rows: onto
+        ``target`` across the width (``"line"``) or ``offset`` from the reference line
+        (``"racing"``; for ``"line"`` v_c is v)."""
+        obs = np.asarray(obs, dtype=np.float64)
+        target = offset if target is None else target
         if obs.ndim != 2 or obs.shape[0] != target.shape[0]:
             raise ActionMapError(
                 f"the 'line' action map needs one raw observation per action row: "
@@ -154,12 +319,27 @@ class LineLaw:
         c_z = obs[:, 10]
         room_right = obs[:, self.room_index] * ROOM_SCALE
         room_left = obs[:, self.room_index + 1] * ROOM_SCALE
-        error = 0.5 * (target + 1.0) * (room_right + room_left) - room_left
         s = self.length_m * (1.0 - obs[:, 7])  # the node's s: lap_to_go = (S - s) / S
-        node = np.searchsorted(self.s_nodes, s - 1e-3)  # float32 rounding: < 1 mm
-        L = self.lookahead_m[np.clip(node, 0, self.lookahead_m.size - 1)]
+        node = np.clip(np.searchsorted(self.s_nodes, s - 1e-3), 0, self.s_nodes.size - 1)
+        L = self.lookahead_m[np.minimum(node, self.lookahead_m.size - 1)]
         grip = (1.0 - c_z) * ((a2 * v + a1) * v + a0) / m
-        return np.clip(line_feedback(v, error, phi, L) / grip, -1.0, 1.0)
+        ref = self.reference
+        if offset is None or ref is None:  # "line": a place across the width
+            error = 0.5 * (target + 1.0) * (room_right + room_left) - room_left
+            a_lat = line_feedback(v, error, phi, L)
+            v_c = v
+        else:  # "racing": beside the reference line, with its heading and curvature
+            # the step's means, as the scripted driver (node and next node)
+            nxt = np.minimum(node + 1, ref.y_left.size - 1)
+            y_left = 0.5 * (ref.y_left[node] + ref.y_left[nxt])
+            goal = np.clip(y_left + RACING_OFFSET_M * offset, 0.0, ref.width[node])
+            y = ref.y_min[node] + room_left
+            v_c = centerline_speed(v, y, phi, ref.gamma[node])
+            phi_ref = 0.5 * (ref.phi[node] + ref.phi[nxt])
+            turn = 0.5 * (ref.turn[node] + ref.turn[nxt])
+            a_lat = v * v_c * turn + line_feedback(v, goal - room_left, phi - phi_ref, L)
+        lateral = np.clip(a_lat / grip, -1.0, 1.0)
+        return lateral, node, v, lateral * grip, v_c
 
 
 def to_env_actions(
@@ -169,7 +349,8 @@ def to_env_actions(
     line: LineLaw | None = None,
 ) -> np.ndarray:
     """The env's normalized actions (n, 4) for learner actions (n, action_size);
-    ``"line"`` also needs the rows' raw observations ``obs`` and the ``line`` law."""
+    ``"line"`` and ``"racing"`` also need the rows' raw observations ``obs`` and the
+    ``line`` law (:meth:`LineLaw.for_scenario` of that map)."""
     a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
     if mapping == "env":
         return a
@@ -179,9 +360,11 @@ def to_env_actions(
     out[:, 0] = 2.0 * np.maximum(pedal, 0.0) - 1.0
     out[:, 1] = a[:, 1]
     out[:, 2] = 2.0 * np.maximum(-pedal, 0.0) - 1.0
-    if mapping == "line":
-        if obs is None or line is None:
-            raise ActionMapError("the 'line' action map needs the raw observations and its law")
+    if mapping in LAW_MAPS and (obs is None or line is None):
+        raise ActionMapError(f"the {mapping!r} action map needs the raw observations and its law")
+    if mapping == "racing":
+        out[:, 0], out[:, 2], out[:, 3] = line.racing(a, obs)
+    elif mapping == "line":
         out[:, 3] = line.lateral(a[:, 2], obs)
     else:
         out[:, 3] = a[:, 2]

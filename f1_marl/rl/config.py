@@ -18,6 +18,9 @@ from typing import Any
 
 from f1_marl.errors import F1MarlError
 
+#: the learner's action maps (f1_marl.rl.actions)
+ACTION_MAPS = ("env", "pedal", "line", "racing")
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -75,7 +78,7 @@ class TrainConfig:
     eval_races: int = 16
     checkpoint_every: int = 1_000_000  # steps between checkpoints (0: only at the end)
     torch_threads: int = 1
-    action_map: str = "pedal"  # learner actions (f1_marl.rl.actions): "pedal", "line", "env"
+    action_map: str = "pedal"  # learner actions (f1_marl.rl.actions): "pedal", "line", "racing", "env"
     hyper: dict[str, Any] = field(default_factory=dict)  # algorithm keyword arguments
 
     def algo_kwargs(self) -> dict[str, Any]:
@@ -103,9 +106,9 @@ def check_config(cfg: TrainConfig, source: str) -> TrainConfig:
             raise ConfigError(f"{source}: train.{name} must be an integer >= 0, got {value!r}")
     if not (isinstance(cfg.max_wall_s, int | float) and cfg.max_wall_s > 0):
         raise ConfigError(f"{source}: train.max_wall_s must be > 0, got {cfg.max_wall_s!r}")
-    if cfg.action_map not in ("env", "pedal", "line"):
+    if cfg.action_map not in ACTION_MAPS:
         raise ConfigError(
-            f"{source}: train.action_map must be 'env', 'pedal' or 'line', got {cfg.action_map!r}"
+            f"{source}: train.action_map must be one of {ACTION_MAPS}, got {cfg.action_map!r}"
         )
     if cfg.algo == "sac" and not cfg.single_car:
         raise ConfigError(f"{source}: train.single_car must name the car SAC drives")

@@ -121,17 +121,20 @@ class LearnedPolicy:
             self._clip = float(norm["clip_obs"])
         self.action_map = meta.get("action_map", "env")
         self.line = None
-        if self.action_map == "line":
-            from f1_marl.rl.actions import LINE_LOOKAHEAD_M, LineLaw
+        if self.action_map in ("line", "racing"):
+            from f1_marl.rl.actions import LINE_LOOKAHEAD_M, LineLaw, check_racing_settings
 
+            if self.action_map == "racing":
+                check_racing_settings(meta.get("racing"), str(folder))
             self.line = LineLaw.for_scenario(
                 read_scenario(folder),
                 meta.get("learners"),
                 float(meta.get("line_lookahead_m", LINE_LOOKAHEAD_M)),
+                mapping=self.action_map,
             )
             if self.line.phi_max.size > 1:  # rows of one car would cycle over the cars
                 raise ModelFolderError(
-                    f"{folder}: the 'line' map of cars with different vehicle constants "
+                    f"{folder}: the {self.action_map!r} map of cars with different vehicle constants "
                     "cannot drive a batch of one car's rows"
                 )
         self.model = load_model(folder, self.algo)

@@ -35,7 +35,14 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNorma
 from f1_marl.env.vec_env import F1VecEnv
 from f1_marl.errors import OutputPathError
 from f1_marl.fileio import atomic_path, atomic_write_text
-from f1_marl.rl.actions import LINE_LOOKAHEAD_M, LineLaw, MappedActions, to_env_actions
+from f1_marl.rl.actions import (
+    LAW_MAPS,
+    LINE_LOOKAHEAD_M,
+    LineLaw,
+    MappedActions,
+    racing_settings,
+    to_env_actions,
+)
 from f1_marl.rl.config import TrainConfig
 from f1_marl.rl.saved import (
     MODEL_FILE,
@@ -75,11 +82,11 @@ def make_vec_env(
 
 
 def line_law(cfg: TrainConfig, scenario: Scenario, env: F1VecEnv) -> LineLaw | None:
-    """The ``"line"`` action map's law for the learner rows of ``env`` (None for the
-    other maps)."""
-    if cfg.action_map != "line":
+    """The ``"line"`` or ``"racing"`` action map's law for the learner rows of ``env``
+    (None for the other maps)."""
+    if cfg.action_map not in LAW_MAPS:
         return None
-    return LineLaw.for_scenario(scenario, env.learners)
+    return LineLaw.for_scenario(scenario, env.learners, mapping=cfg.action_map)
 
 
 class TimedVecEnv(VecEnvWrapper):
@@ -181,6 +188,7 @@ def train(
         "opponents": cfg.opponents,
         "action_map": cfg.action_map,
         **({"line_lookahead_m": LINE_LOOKAHEAD_M} if line is not None else {}),
+        **({"racing": racing_settings()} if cfg.action_map == "racing" else {}),
         "eval": last,
         "interrupted": interrupted,
     }
