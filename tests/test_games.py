@@ -226,8 +226,45 @@ def test_game_that_fails_verification_says_so(scenario, solvers, nash, monkeypat
     monkeypatch.setattr(strategy, "verify_equilibrium", fake_verify)
     sol = solve_nash(scenario, options=GameOptions(repairs=1), start=nash.cars, solvers=solvers)
     assert sol.converged and sol.status == "not_verified" and sol.meta["verified"] is False
-    assert len(sol.meta["attempts"]) == 2  # one repair tried first
+    # one repair tried first, then its fixed point itself (exploitable here too)
+    assert len(sol.meta["attempts"]) == 3 and "fixed_point" in sol.meta["attempts"][-1]
     assert nash.meta["verified"] is True  # the real verification of the fixture passed
+
+
+def test_verified_fixed_point_is_the_result_when_the_kkt_solve_from_it_is_not(
+    scenario, solvers, nash, monkeypatch
+):
+    """Issue 11 (Monza): the KKT solve from a repair's fixed point can drift to an
+    exploitable point; the fixed point itself, polished and verified, is then the
+    result. Here every KKT point is reported exploitable (B 0.5 s), the fixed point is
+    verified for real; the result replays consistently in the env."""
+    from f1_marl.evaluation import replay_solution
+    from f1_marl.games import strategy
+
+    real_verify = strategy.verify_equilibrium
+
+    def verify(solution, **kwargs):
+        real = real_verify(solution, **kwargs)
+        if solution.status == strategy.FIXED_POINT:
+            return real
+        report = _report({"A": 0.0, "B": 0.5})  # the real responses, a false report
+        solution.meta["verification"] = report
+        solution.meta["exploitability_s"] = {c: r["exploitability_s"] for c, r in report.items()}
+        return report, real[1]
+
+    monkeypatch.setattr(strategy, "verify_equilibrium", verify)
+    # tolerance 0.1 s: at N = 60 the car behind's response from a fresh-multiplier start
+    # lands tens of ms from the fixed point's (local optima), which is not under test
+    options = GameOptions(repairs=1, exploit_tol=0.1)
+    sol = solve_nash(scenario, options=options, start=nash.cars, solvers=solvers)
+    assert sol.status == strategy.FIXED_POINT and sol.converged
+    assert sol.meta["verified"] is True
+    assert all(g < 0.1 for g in sol.meta["exploitability_s"].values())
+    assert "fixed_point" in sol.meta["attempts"][-1]
+    replay = replay_solution(sol)
+    # each car answered the others' final lines to POLISH_TOL_S, not to IPOPT's 1e-9:
+    # the pair replays to microseconds (measured 9e-6 s), well inside the env's 1 ms
+    assert abs(replay["lap_time_error_s"]) < 1e-4, replay["lap_time_error_s"]
 
 
 @pytest.mark.parametrize(

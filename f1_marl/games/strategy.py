@@ -15,7 +15,11 @@ point, Scholtes stages, verification, repair, statistics, and the error on failu
    solve is repeated from there (``repairs`` times at most) with the cost weighted by
    ``options.repair_cost_weight`` (0: the KKT point nearest the repaired start) over
    ``options.repair_eps_schedule``; a repair that reaches no fixed point ends the
-   solve (the last solution is judged);
+   solve (the last solution is judged). In a Nash game, when the KKT solve from a
+   repair's fixed point is not verified, the fixed point itself (polished by warm
+   best responses, then verified) is the result if it passes (status
+   ``best_response_fixed_point``): a fixed point of every car's best response is an
+   equilibrium by the verification's own test;
 4. the verdict: a converged game whose last verification still finds such a car has
    the status ``not_verified`` and ``meta['verified'] = False`` (IPOPT's status stays in
    ``stats['status']``); it is returned, not raised.
@@ -53,6 +57,64 @@ def ibr_start(
         restarts=0,
     )
     return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"]}
+
+
+#: status of a Nash solution taken from a repair's fixed point of best responses
+FIXED_POINT = "best_response_fixed_point"
+#: local IBR sweeps (warm starts) that polish a repair's fixed point, and their tolerance
+POLISH_SWEEPS = 4
+POLISH_TOL_S = 1e-6
+
+
+def fixed_point_solution(
+    kind: str,
+    scenario: Scenario,
+    game: GameNLP,
+    cars: dict[str, CarSolution],
+    solvers: ResponseSolvers,
+    options: GameOptions,
+    meta: dict,
+    progress: Progress | None,
+) -> Solution:
+    """A Nash candidate from a repair's fixed point ``cars``: polished by local best
+    responses (warm starts only, until no lap changes by more than ``POLISH_TOL_S``
+    [s], so that every car answers the others as they finally are and the pair
+    replays consistently), then verified from ``options.verify_starts`` (the report in
+    its meta, not yet judged). Status :data:`FIXED_POINT`."""
+    polished = iterated_best_response(
+        scenario,
+        start=cars,
+        max_sweeps=POLISH_SWEEPS,
+        tol=POLISH_TOL_S,
+        solvers=solvers,
+        starts=("multipliers",),
+        restarts=0,
+    )
+    solution = Solution(
+        kind=kind,
+        scenario=scenario,
+        s=scenario.mesh().s,
+        cars=polished.cars,
+        converged=True,
+        status=FIXED_POINT,
+        stats={"status": FIXED_POINT, "n_var": game.nlp.n_var, "n_con": game.nlp.n_con},
+        meta={
+            **meta,
+            "stages": [],
+            "leaders": [],
+            "followers": list(game.followers),
+            "polish": {"status": polished.status, "sweeps": polished.stats["sweeps"]},
+        },
+    )
+    report, _ = verify_equilibrium(
+        solution, solvers=solvers, starts=options.verify_starts, restarts=options.restarts
+    )
+    if progress:
+        progress(
+            f"the repair's fixed point (polished: {polished.status}, "
+            f"{polished.stats['sweeps']} sweeps): exploitability " + format_gains(report)
+        )
+    return solution
 
 
 def solve_kkt_game(
@@ -98,6 +160,7 @@ def solve_kkt_game(
     bound = np.inf if leader_bound is None else float(leader_bound)
     judged = set(game.followers)  # the cars whose best-response gain must vanish
     attempts = []
+    fixed: dict[str, CarSolution] | None = None  # the last repair's fixed point (Nash)
     for attempt in range(repairs + 1):
         weight, schedule = (
             (1.0, options.eps_schedule)
@@ -112,6 +175,13 @@ def solve_kkt_game(
             solution.meta["leader_bound_s"] = bound
         attempts.append({"stages": stages})
         if not result.success or not options.verify:
+            if fixed is not None and options.verify:  # the KKT solve from it failed
+                candidate = fixed_point_solution(
+                    kind, scenario, game, fixed, solvers, options, meta, progress
+                )
+                attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
+                if judge_verification(candidate, options.exploit_tol):
+                    solution = candidate
             break
         report, responses = verify_equilibrium(
             solution, solvers=solvers, starts=options.verify_starts, restarts=options.restarts
@@ -130,6 +200,15 @@ def solve_kkt_game(
             and r["exploitability_s"] is not None
             and r["exploitability_s"] > options.exploit_tol
         ]
+        if bad and fixed is not None:
+            candidate = fixed_point_solution(
+                kind, scenario, game, fixed, solvers, options, meta, progress
+            )
+            attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
+            if judge_verification(candidate, options.exploit_tol):
+                solution = candidate
+                break
+            fixed = None
         if not bad or attempt == repairs:
             break
         if progress:
@@ -137,14 +216,27 @@ def solve_kkt_game(
         start, attempts[-1]["repair"] = repaired_start(
             cars, report, responses, judged, solvers, options, progress
         )
+        # A fixed point of a Nash game's best responses is itself a candidate
+        # equilibrium: kept in case the KKT solve from it drifts to an exploitable point
+        # (Monza, N = 250, B 1 MJ: 374 iterations, A then 15.9 ms exploitable).
+        fixed = start if attempts[-1]["repair"]["fixed_point"] and not game.leaders else None
         if not attempts[-1]["repair"]["fixed_point"]:
             # A KKT solve from a point whose cars still switch answers hit the iteration
             # limit with either cost weight (Monza, full mesh: 1000 it, 815 s): the last
             # solution is kept and judged instead.
             break
     solution.meta["attempts"] = attempts
-    solution.meta["verified"] = None  # not checked (verification off, or no convergence)
-    if result.success and options.verify and not judge_verification(solution, options.exploit_tol):
+    taken_fixed = solution.status == FIXED_POINT  # judged (verified) when it was taken
+    if taken_fixed and progress:
+        progress(f"{label}: verified at the repair's fixed point of best responses")
+    if not taken_fixed:
+        solution.meta["verified"] = None  # not checked (verification off, or no convergence)
+    if (
+        not taken_fixed
+        and result.success
+        and options.verify
+        and not judge_verification(solution, options.exploit_tol)
+    ):
         if progress:
             progress(
                 f"{label}: NOT verified, a car can gain more than "
@@ -157,7 +249,7 @@ def solve_kkt_game(
         iterations=sum(s["iterations"] for a in attempts for s in a["stages"]),
         solve_s=sum(s["solve_s"] for a in attempts for s in a["stages"]),
     )
-    if raise_on_failure and not result.success:
+    if raise_on_failure and not result.success and not taken_fixed:
         raise SolverError(
             f"{label}: IPOPT did not converge (status {result.status}); the "
             "last iterate is kept in error.solution",
