@@ -335,14 +335,15 @@ def test_line_map_holds_a_target_offset_in_closed_loop() -> None:
     np.testing.assert_allclose(np.array(settled), np.broadcast_to(target, (60, 4)), atol=0.05)
 
 
-def test_line_map_is_the_same_in_training_and_evaluation(tmp_path) -> None:
+@pytest.mark.parametrize("mapping", ["line", "racing"])
+def test_line_map_is_the_same_in_training_and_evaluation(tmp_path, mapping) -> None:
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from f1_marl.rl.actions import LineLaw, MappedActions
+    from f1_marl.rl.actions import ActionMapError, LineLaw, MappedActions
 
-    out = tmp_path / "line"
-    train(tiny_config(action_map="line", eval_every=0), out, progress=None)
-    assert read_meta(out)["action_map"] == "line"
+    out = tmp_path / mapping
+    train(tiny_config(action_map=mapping, eval_every=0), out, progress=None)
+    assert read_meta(out)["action_map"] == mapping
     policy = LearnedPolicy(out, "ppo")
     scenario = load_scenario("default", mesh_n=60)
     env = F1VecEnv(scenario, 3, seed=5)
@@ -352,9 +353,9 @@ def test_line_map_is_the_same_in_training_and_evaluation(tmp_path) -> None:
     norm = VecNormalize.load(str(out / "vecnormalize.pkl"), env)
     norm.training = False
     direct, _ = load_model(out, "ppo").predict(norm.normalize_obs(obs), deterministic=True)
-    law = LineLaw.for_scenario(scenario)
+    law = LineLaw.for_scenario(scenario, mapping=mapping)
     np.testing.assert_array_equal(
-        policy.predict_batch(obs), to_env_actions(direct, "line", obs, law)
+        policy.predict_batch(obs), to_env_actions(direct, mapping, obs, law)
     )
 
     class Recorder(F1VecEnv):
@@ -363,7 +364,13 @@ def test_line_map_is_the_same_in_training_and_evaluation(tmp_path) -> None:
             super().step_async(actions)
 
     rec = Recorder(scenario, 3, seed=5)
-    wrapped = MappedActions(rec, "line", law)
+    wrapped = MappedActions(rec, mapping, law)
     raw = wrapped.reset()
     wrapped.step(direct)
-    np.testing.assert_array_equal(rec.sent, to_env_actions(direct, "line", raw, law))
+    np.testing.assert_array_equal(rec.sent, to_env_actions(direct, mapping, raw, law))
+    if mapping == "racing":  # a model of other map constants is refused, not misdriven
+        meta = json.loads((out / "meta.json").read_text())
+        meta["racing"]["speed_range"] = 0.5
+        (out / "meta.json").write_text(json.dumps(meta))
+        with pytest.raises(ActionMapError, match="'racing' map constants"):
+            LearnedPolicy(out, "ppo")
