@@ -231,6 +231,34 @@ def test_game_that_fails_verification_says_so(scenario, solvers, nash, monkeypat
     assert nash.meta["verified"] is True  # the real verification of the fixture passed
 
 
+def test_follow_start_and_the_fallback_when_no_start_converges(scenario, solvers, monkeypatch):
+    """Issue 11: the ``follow`` start is the other car's lap at this car's start time
+    and battery; it is tried (both sides) when none of a response's starts converged."""
+    from f1_marl.games.response import followed
+
+    solo = {c: solvers.solo(c) for c in scenario.car_names}
+    lap = followed(solo, "B", scenario)
+    gap = scenario.car("B").t_init - scenario.car("A").t_init
+    np.testing.assert_allclose(lap.state("t"), solo["A"].state("t") + gap)
+    np.testing.assert_array_equal(lap.state("y"), solo["A"].state("y"))
+    assert lap.name == "B" and lap.w is None
+    best, _, attempts = solvers.respond("B", solo, starts=("follow:+2.5",))
+    assert best is not None and attempts[0].start == "follow:+2.5"
+
+    calls = []
+    real = type(solvers).respond_here
+
+    def failing_first(self, car, current, starts, restarts, tol):
+        calls.append(tuple(starts))
+        if len(calls) == 1:
+            return None, None, []
+        return real(self, car, current, starts, restarts, tol)
+
+    monkeypatch.setattr(type(solvers), "respond_here", failing_first)
+    best, _, _ = solvers.respond("B", solo, starts=("solo",), jobs=1)
+    assert calls == [("solo",), tuple(solvers.fallback_starts)] and best is not None
+
+
 def test_verified_fixed_point_is_the_result_when_the_kkt_solve_from_it_is_not(
     scenario, solvers, nash, monkeypatch
 ):

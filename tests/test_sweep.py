@@ -133,6 +133,8 @@ def test_grid_is_the_product_with_unique_stable_names(gaps, targets):
         ("[table]\nx = 1\n", ["unknown table", "table"]),
         ("[sweep]\nscenario = 'nowhere'\n", ["'scenario'", "nowhere"]),
         ("[sweep]\nexploit_tol = -1\n", ["exploit_tol"]),
+        ("[sweep]\nrepairs = -1\n", ["[sweep]", "'repairs'", "integer >= 0"]),
+        ("[sweep]\nrepair_responses = 2.5\n", ["'repair_responses'", "integer >= 1"]),
         ("[sweep\n", ["not valid TOML"]),
         ("[base]\ntrack = 'no-such-track'\n", ["'track'", "no-such-track"]),
     ],
@@ -152,6 +154,20 @@ def test_missing_or_directory_sweep_file(tmp_path):
         load_sweep(tmp_path / "none.toml")
     with pytest.raises(SweepSpecError, match="directory"):
         load_sweep(tmp_path)
+
+
+def test_repair_settings_reach_the_game_and_the_fingerprint(tmp_path):
+    from f1_marl.sweep.execute import _game_options
+
+    plain = load_sweep(_write(tmp_path, "[sweep]\ngame = 'nash'\n", "plain.toml")).cases[0]
+    tuned = load_sweep(
+        _write(tmp_path, "[sweep]\ngame = 'nash'\nrepairs = 4\nrepair_responses = 12\n", "t.toml")
+    ).cases[0]
+    options = _game_options(tuned)
+    assert options.repairs == 4 and options.repair_responses == 12
+    assert _game_options(plain).repairs == 2  # GameOptions' default
+    assert tuned.fingerprint() != plain.fingerprint()
+    assert Case.from_dict(json.loads(json.dumps(tuned.to_dict()))) == tuned
 
 
 def test_case_round_trips_as_plain_data():

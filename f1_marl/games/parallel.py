@@ -29,7 +29,7 @@ _TASK: tuple | None = None
 
 def _solve_one(start: str) -> tuple[CarSolution | None, NlpResult | None, list[Attempt]]:
     solvers, car, current = _TASK
-    return solvers.respond(car, current, starts=[start], restarts=0, jobs=1)
+    return solvers.respond_here(car, current, [start], 0, 0.0)  # one start: no fallback here
 
 
 def fork_available() -> bool:
@@ -78,9 +78,7 @@ def respond_in_parallel(
         if best is None:
             break
         before = best[0].lap_time
-        sol, res, tried = solvers.respond(
-            car, {**current, car: best[0]}, starts=["primal"], restarts=0, jobs=1
-        )
+        sol, res, tried = solvers.respond_here(car, {**current, car: best[0]}, ["primal"], 0, 0.0)
         attempts += [replace(a, start=f"restart {i + 1}") for a in tried]
         if sol is not None and sol.lap_time < best[0].lap_time:
             best = (sol, res)

@@ -15,6 +15,11 @@ starts:
   given metres (clipped to the track limits). Two identical cars on the same line sit
   exactly on the crest of the lateral wake curves, where the wake has no lateral
   gradient: a shifted start breaks that symmetry;
+* ``follow:+2.5``: the nearest other car's current lap (by start time), moved to this
+  car's start time and battery and shifted sideways by the metres given: the car's own
+  lap alongside or behind the other's all the way round. Why: on Monza with B 0.1 s
+  behind and 0.4 MJ more to spend, B's response to A's solo lap from B's own solo lap
+  (which drives through A) ended "infeasible" from every start (1263-1500 iterations);
 
 then, optionally, restarts: a primal-only re-solve from the best result so far, kept
 while it improves by more than ``tol``.
@@ -26,12 +31,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from f1_marl.ocp.car_solver import CarSolver, StartPoint
-from f1_marl.ocp.solution import CarSolution
+from f1_marl.ocp.solution import STATE_NAMES, CarSolution
 from f1_marl.ocp.solver import NlpResult, SolverError, SolverOptions
 from f1_marl.scenario import Scenario
 
 Progress = Callable[[str], None]
-START_KINDS = ("multipliers", "primal", "solo")
+START_KINDS = ("multipliers", "primal", "solo", "follow")
 #: Starts of a thorough best response (verification, docs/spec.md): three, and the solo lap
 #: shifted 1 m to either side.
 THOROUGH_STARTS = ("multipliers", "primal", "solo", "solo:+1.0", "solo:-1.0")
@@ -67,6 +72,8 @@ class ResponseSolvers:
     options: SolverOptions = field(default_factory=SolverOptions)
     progress: Progress | None = None
     jobs: int = 1  # processes for the starts of one response (f1_marl.games.parallel)
+    #: starts tried when none of a response's own starts converged (see ``follow``)
+    fallback_starts: Sequence[str] = ("follow:+2.5", "follow:-2.5")
     _response: dict[str, CarSolver] = field(default_factory=dict)
     _solo_solver: dict[str, CarSolver] = field(default_factory=dict)
     _solo: dict[str, CarSolution] = field(default_factory=dict)
@@ -109,13 +116,35 @@ class ResponseSolvers:
     ) -> tuple[CarSolution | None, NlpResult | None, list[Attempt]]:
         """Best response of ``car`` to the other cars of ``current`` (fixed), the best
         converged solve over ``starts`` and ``restarts`` (see module docstring), the
-        starts in ``jobs`` processes (default ``self.jobs``; the same result).
+        starts in ``jobs`` processes (default ``self.jobs``; the same result); when
+        none converged, over ``fallback_starts``.
         Returns (best solution or None, its result, every attempt)."""
         from f1_marl.games.parallel import fork_available, respond_in_parallel
 
         jobs = self.jobs if jobs is None else jobs
         if jobs > 1 and len(starts) > 1 and fork_available():
-            return respond_in_parallel(self, car, current, starts, restarts, tol, jobs)
+            best, res, attempts = respond_in_parallel(
+                self, car, current, starts, restarts, tol, jobs
+            )
+        else:
+            best, res, attempts = self.respond_here(car, current, starts, restarts, tol)
+        extra = [s for s in self.fallback_starts if s not in starts]
+        if best is None and extra:  # no start converged: alongside or behind the other car
+            self.say(f"  best response {car}: no start converged, trying {extra}")
+            best, res, more = self.respond_here(car, current, extra, restarts, tol)
+            attempts = attempts + more
+        return best, res, attempts
+
+    def respond_here(
+        self,
+        car: str,
+        current: dict[str, CarSolution],
+        starts: Sequence[str],
+        restarts: int,
+        tol: float,
+    ) -> tuple[CarSolution | None, NlpResult | None, list[Attempt]]:
+        """:meth:`respond` in this process, over ``starts`` only (no fallback starts):
+        what the parallel starts run in each process."""
         parsed = [parse_start(kind) for kind in starts]
         solver = self.solver(car)
         others = {n: (c.state("t"), c.state("y")) for n, c in current.items() if n != car}
@@ -134,7 +163,12 @@ class ResponseSolvers:
                 best = (sol, res)
 
         for kind, (base, shift) in zip(starts, parsed, strict=True):
-            source = self.solo(car) if base == "solo" else current[car]
+            if base == "solo":
+                source = self.solo(car)
+            elif base == "follow":
+                source = followed(current, car, self.scenario)
+            else:
+                source = current[car]
             if shift:
                 source = shifted(source, shift, self.scenario)
             point = solver.start_from(source, with_multipliers=base == "multipliers")
@@ -166,12 +200,31 @@ def parse_start(kind: str) -> tuple[str, float]:
     if base not in START_KINDS or (shift and base == "multipliers"):
         raise ValueError(
             f"unknown start {kind!r}; known: {START_KINDS}, optionally "
-            "'primal:<metres>' or 'solo:<metres>'"
+            "'primal:<metres>', 'solo:<metres>' or 'follow:<metres>'"
         )
     try:
         return base, float(shift) if shift else 0.0
     except ValueError:
         raise ValueError(f"start {kind!r}: the shift must be a number of metres") from None
+
+
+def followed(current: dict[str, CarSolution], car: str, scenario: Scenario) -> CarSolution:
+    """A start point for ``car``: the lap of the other car nearest to it by start time,
+    moved to ``car``'s start time and start battery (states t and E_b offset), without
+    solver vectors."""
+    from dataclasses import replace
+
+    spec = scenario.car(car)
+    other = min(
+        (c for c in scenario.cars if c.name != car),
+        key=lambda c: (abs(c.t_init - spec.t_init), c.t_init),
+    )
+    lap = current[other.name]
+    states = lap.states.copy()
+    states[STATE_NAMES.index("t")] += spec.t_init - other.t_init
+    states[STATE_NAMES.index("E_b")] += spec.params.E_b0 - lap.params.E_b0
+    return replace(current[car], states=states, controls=lap.controls.copy(), w=None,
+                   lam_x=None, lam_g=None)
 
 
 def shifted(car: CarSolution, dy: float, scenario: Scenario) -> CarSolution:

@@ -38,6 +38,9 @@ def _game_options(case: Case):
     options = GameOptions(verify=case.verify, exploit_tol=case.exploit_tol)
     if case.eps_schedule is not None:
         options = replace(options, eps_schedule=tuple(case.eps_schedule))
+    for key in ("repairs", "repair_responses"):
+        if getattr(case, key) is not None:
+            options = replace(options, **{key: getattr(case, key)})
     return options
 
 

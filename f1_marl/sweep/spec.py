@@ -12,6 +12,8 @@ File format (TOML; energies in J, times in s, like the scenario files)::
     verify = true                # games: compute every car's exploitability
     exploit_tol = 1e-3           # s: a game result is verified below this, for every car
     eps_schedule = [1e-6]        # KKT games: Scholtes relaxation per stage
+    repairs = 2                  # KKT games: repaired re-solves at most (GameOptions)
+    repair_responses = 6         # KKT games: best responses per repair at most
 
     [base]                       # overrides applied to every case
     track = "Monza"
@@ -64,8 +66,12 @@ _SWEEP_KEYS = {
     "verify",
     "exploit_tol",
     "eps_schedule",
+    "repairs",
+    "repair_responses",
     *GAME_KEYS,
 }
+#: [sweep] fields passed to the KKT games' GameOptions (integers; minimum)
+REPAIR_KEYS = {"repairs": 0, "repair_responses": 1}
 _TABLES = {"sweep", "base", "grid", "case"}
 _NAME_OK = re.compile(r"^[A-Za-z0-9._=+-]+$")
 
@@ -87,6 +93,8 @@ class Case:
     verify: bool = True
     exploit_tol: float = 1e-3  # s
     eps_schedule: tuple[float, ...] | None = None
+    repairs: int | None = None  # KKT games: GameOptions.repairs (None: its default)
+    repair_responses: int | None = None  # ... and GameOptions.repair_responses
 
     def build_scenario(self) -> Scenario:
         """The case's scenario: the base scenario with the overrides applied."""
@@ -116,6 +124,9 @@ class Case:
         scenario.pop("source", None)
         what = {k: v for k, v in self.to_dict().items() if k not in ("name", "overrides")}
         what.pop("scenario")
+        for key in REPAIR_KEYS:  # unset: as before these fields existed (resumable)
+            if what[key] is None:
+                del what[key]
         text = json.dumps({"scenario": scenario, **what}, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -283,6 +294,14 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
     ):
         raise _fail(source, "[sweep]", f"field 'eps_schedule' must be a list of numbers > 0, got {eps!r}")
 
+    for key, least in REPAIR_KEYS.items():
+        value = head.get(key)
+        bad = isinstance(value, bool) or not isinstance(value, int) or value < least
+        if value is not None and bad:
+            raise _fail(
+                source, "[sweep]", f"field {key!r} must be an integer >= {least}, got {value!r}"
+            )
+
     def table(name: str) -> dict[str, Any]:
         raw = data.get(name, {})
         if not isinstance(raw, dict):
@@ -341,6 +360,8 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
                     verify=head.get("verify", True),
                     exploit_tol=float(tol),
                     eps_schedule=None if eps is None else tuple(float(e) for e in eps),
+                    repairs=head.get("repairs"),
+                    repair_responses=head.get("repair_responses"),
                 )
             )
     names = [c.name for c in cases]
