@@ -252,7 +252,8 @@ def batched_drivers(
 ) -> dict[str, BatchedReplay | BatchedPolicy]:
     """Opponents for :class:`~f1_marl.env.vec_env.F1VecEnv` from ``{car: spec}``:
     replays (equilibria, solo optimum), learned models and random drivers. The scripted
-    ``centerline`` and ``racingline`` drive one race at a time (use :class:`~f1_marl.env.SingleCarEnv`)."""
+    ``centerline`` and ``racingline`` drive one race at a time (use
+    :class:`~f1_marl.env.SingleCarEnv`)."""
     out: dict[str, BatchedReplay | BatchedPolicy] = {}
     for car, spec in specs.items():
         kind, arg = parse_spec(spec)

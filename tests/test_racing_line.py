@@ -75,7 +75,8 @@ def test_fuel_and_brake_split_of_arrays_is_the_float_split(compact) -> None:
     P_p = np.linspace(-3e6, 2e6, 41)
     P_k = np.linspace(-1.2e5, 1.2e5, 41)
     fuel, brake = fuel_and_brake_for(P_p, P_k, p, P_g_max=7e5)
-    one = np.array([fuel_and_brake_for(float(a), float(b), p, P_g_max=7e5) for a, b in zip(P_p, P_k)])
+    pairs = zip(P_p, P_k, strict=True)
+    one = np.array([fuel_and_brake_for(float(a), float(b), p, P_g_max=7e5) for a, b in pairs])
     np.testing.assert_array_equal(fuel, one[:, 0])
     np.testing.assert_array_equal(brake, one[:, 1])
 

@@ -27,7 +27,8 @@ learner plateaued at a near-centerline lap (50.6 s on a 41.25 s circuit) because
 wide line is a coordinated swing of the target over ~100 m that the retirement
 penalty makes costly to explore; at zero residual this map drives the racing line
 (45.9 s, every lap finished), so exploration starts from a fast, safe lap.
-The ``"line"`` and ``"racing"`` maps need the raw (un-normalized) observation of each row: ``MappedActions``
+The ``"line"`` and ``"racing"`` maps need the raw (un-normalized) observation of each
+row: ``MappedActions``
 keeps it, and :class:`f1_marl.rl.saved.LearnedPolicy` passes it at evaluation; both
 call :func:`to_env_actions`, the one implementation.
 """
@@ -60,9 +61,9 @@ LAW_MAPS = ("line", "racing")
 #: learner can exceed the plan's margins (grip 0.9, braking 0.7) or back off; position
 #: goal y_ref + 2 m o, the reference's distance to the limits (its margin). Why 0.1:
 #: per-step exploration noise on the speed goal is rectified where the brakes saturate
-#: (a noisy goal above v cuts the braking, one below cannot add to it); with residual
-#: noise N(0, 0.22) on all three actions 16 of 16 pairs finished at 0.1, 14 of 16 at
-#: 0.15; with N(0, 0.37) 11 of 16 at 0.1, 16 of 16 at 0.05 (docs/benchmarks.md)
+#: (a noisy goal above v cuts the braking, one below cannot add to it); at 0.1, with
+#: residual noise N(0, 0.22) on all three actions (log_std_init -1.5) 16 of 16 pairs
+#: finish, N(0, 0.37) 13 of 16 (scripts/check_racing_map.py, docs/benchmarks.md)
 RACING_SPEED_RANGE = 0.1
 RACING_OFFSET_M = 2.0
 

@@ -78,7 +78,7 @@ class TrainConfig:
     eval_races: int = 16
     checkpoint_every: int = 1_000_000  # steps between checkpoints (0: only at the end)
     torch_threads: int = 1
-    action_map: str = "pedal"  # learner actions (f1_marl.rl.actions): "pedal", "line", "racing", "env"
+    action_map: str = "pedal"  # learner actions: one of ACTION_MAPS (f1_marl.rl.actions)
     hyper: dict[str, Any] = field(default_factory=dict)  # algorithm keyword arguments
 
     def algo_kwargs(self) -> dict[str, Any]:

@@ -134,7 +134,8 @@ class LearnedPolicy:
             )
             if self.line.phi_max.size > 1:  # rows of one car would cycle over the cars
                 raise ModelFolderError(
-                    f"{folder}: the {self.action_map!r} map of cars with different vehicle constants "
+                    f"{folder}: the {self.action_map!r} map of cars with different vehicle "
+                    "constants "
                     "cannot drive a batch of one car's rows"
                 )
         self.model = load_model(folder, self.algo)

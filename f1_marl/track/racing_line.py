@@ -90,7 +90,9 @@ def min_curvature_line(mesh, w_car: float, margin_m: float = 1.5) -> RacingLine:
     )
 
 
-def reference_line(mesh, w_car: float, line: str = "centerline", margin_m: float = 1.5) -> RacingLine:
+def reference_line(
+    mesh, w_car: float, line: str = "centerline", margin_m: float = 1.5
+) -> RacingLine:
     """The reference line of a scripted driver or an RL action map on ``mesh``:
     ``"centerline"`` (y = phi = 0, kappa = gamma) or ``"min-curvature"``
     (:func:`min_curvature_line` for a car ``w_car`` [m] wide, ``margin_m`` [m] inside
@@ -106,7 +108,9 @@ def reference_line(mesh, w_car: float, line: str = "centerline", margin_m: float
     return RacingLine(y=zero, phi=zero, kappa=gamma_node, gamma=gamma_node, margin_m=0.0)
 
 
-def _least_squares(a: sparse.csr_matrix, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _least_squares(
+    a: sparse.csr_matrix, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray:
     """argmin ||a x - b||^2 subject to lo <= x <= hi (convex: IPOPT's optimum is global)."""
     n = a.shape[0]
     coo = a.tocoo()
