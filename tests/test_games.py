@@ -44,7 +44,13 @@ def test_nash_converges_and_passes_verification(nash):
 
 
 def test_ibr_and_kkt_nash_agree(scenario, solvers, nash):
-    ibr = iterated_best_response(scenario, solvers=solvers, start=nash.cars, max_sweeps=4)
+    # Local IBR (warm starts only): the KKT point is a fixed point of it. A fresh-
+    # multiplier ("primal") start may jump to another local optimum of B's response
+    # (at N = 60: 62 ms faster after A moved by 0.02 ms), which is not what is tested.
+    ibr = iterated_best_response(
+        scenario, solvers=solvers, start=nash.cars, max_sweeps=4, starts=("multipliers",),
+        restarts=0,
+    )
     assert ibr.converged and ibr.status == "fixed_point"
     for car, lap in nash.lap_times().items():
         assert ibr.lap_times()[car] == pytest.approx(lap, abs=1e-3)

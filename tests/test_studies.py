@@ -103,14 +103,15 @@ def test_situations_on_the_stored_default_equilibrium():
 
 
 # A coarse-mesh game where B, with 1 MJ more battery energy, overtakes: iterated best
-# response (the KKT Nash of this case is not yet robust at N = 40, issue 11).
+# response, N = 60 (a fixed point in 6 sweeps, 14 s; at N = 40 B's lap drifted by 2 ms
+# a sweep and IBR ended at max_sweeps; the verified KKT Nash of this case takes 83 s).
 OVERTAKE = """
 [sweep]
 name = "overtake-test"
 game = "ibr"
 verify = false
 [base]
-mesh_n = 40
+mesh_n = 60
 [[case]]
 name = "energy"
 gap = 0.1
