@@ -48,7 +48,7 @@ def test_solve_nash_json_with_gap_and_energy_target(tmp_path, capsys):
             "solve",
             "nash",
             "--n",
-            "40",
+            "60",  # at 40 (70 m steps) B's response found another optimum 175 ms faster
             "--gap",
             "0.6",
             "--energy-target",

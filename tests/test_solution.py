@@ -67,9 +67,13 @@ def test_save_appends_npz_and_round_trips_geometry(baseline_file, tmp_path):
     path = solution.save(tmp_path / "copy")
     assert path.name == "copy.npz" and solution.path == path
     back = Solution.load(path)
+    for key, value in solution.geometry.items():  # the round trip is exact
+        np.testing.assert_array_equal(back.geometry[key], value)
     mesh = load_scenario("default").mesh()
     np.testing.assert_array_equal(back.geometry["w_left"], mesh.w_left)
-    np.testing.assert_array_equal(back.geometry["curvature"], mesh.curvature)
+    # the stored file's mesh against today's: the same up to the spline fit's rounding
+    # (another scipy gives curvatures 1e-16 relative apart)
+    np.testing.assert_allclose(back.geometry["curvature"], mesh.curvature, rtol=1e-12, atol=1e-15)
     back.check_mesh()  # no warning, no error
 
 
