@@ -224,3 +224,27 @@ def test_stored_case_study_2_is_mirrored_and_verified():
         ahead_at_start = case["t_gap_init_s"] < 0
         passes = len(case["overtakes"])
         assert (passes % 2 == 1) == (ahead_at_end != ahead_at_start), case
+
+
+def test_stored_case_study_3_overtakes_and_verification():
+    """baselines/studies/energy-overtake.json (Monza, N = 250, made by
+    scripts/case_studies.py): every stored case verified, the overtakes consistent with
+    who finishes ahead, B ahead at the end wherever it spends at least 0.8 MJ more, its
+    last pass then on the straight the cars start on; the cases that did not converge
+    are listed, never stored as results."""
+    data = json.loads((ROOT / "baselines" / "studies" / "energy-overtake.json").read_text())
+    cases = data["cases"]
+    assert cases and data["start_straight_s"] is not None
+    stored = {c["case"] for c in cases}
+    assert not stored & {c["case"] for c in data["not_converged"]}
+    assert len(stored) + len(data["not_converged"]) == 11  # the paper's grid
+    start, end = data["start_straight_s"]
+    for case in cases:
+        assert all(e <= 1e-3 for e in case["exploitability_s"].values()), case["case"]
+        net = sum(1 if o["by"] == "B" else -1 for o in case["overtakes"])
+        assert case["B_finishes_ahead"] == (net > 0), case["case"]
+        if case["dE_b_target_B_J"] <= -0.8e6:
+            assert case["B_finishes_ahead"] and case["last_overtake_s"] is not None
+            assert start <= case["last_overtake_s"] <= end, case["case"]
+    targets = sorted(c["dE_b_target_B_J"] for c in cases)
+    assert targets == sorted(set(targets))

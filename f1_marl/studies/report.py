@@ -130,7 +130,8 @@ def games_study(out_dir: str | Path) -> dict[str, Any]:
 
 def energy_study(out_dir: str | Path) -> dict[str, Any]:
     """Case study 3: per case B's energy target, every overtake and the last one of B
-    (``last_overtake_s`` None when B never overtakes), sorted by energy target."""
+    (``last_overtake_s`` None when B never overtakes), sorted by energy target, and the
+    span [m] of the straight the cars start on (``start_straight_s``)."""
     good, bad = sweep_results(out_dir)
     cases = []
     for record, sol in good:
@@ -150,6 +151,13 @@ def energy_study(out_dir: str | Path) -> dict[str, Any]:
             "B_finishes_ahead": bool(t_gap[-1] < 0),
         })
     cases.sort(key=lambda c: -c["dE_b_target_B_J"])
-    return {"study": "energy-overtake", "cases": cases,
+    straight = None
+    if good:  # the straight the cars start on (found by code), to place the overtakes
+        mesh = good[0][1].scenario.mesh()
+        on_start = [st for st in mesh.straights() if st.start_s <= 0.0 < st.start_s + st.length]
+        first = on_start[0] if on_start else None
+        if first is not None:
+            straight = [float(first.start_s), float(first.start_s + first.length)]
+    return {"study": "energy-overtake", "cases": cases, "start_straight_s": straight,
             "paper_last_overtake_s": {f"{k:g}": v for k, v in PAPER_LAST_OVERTAKE_S.items()},
             "not_converged": _not_converged(bad)}
