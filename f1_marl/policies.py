@@ -92,9 +92,10 @@ def line_feedback(v: Any, y_error: Any, phi: Any, lookahead: Any) -> Any:
 CLOSE_GAP_S = 0.3
 CLOSE_WIDTHS = 1.5
 CLOSE_SPEED = 0.85
-#: m, the minimum-curvature line's distance to the limits of the car's centre: at 1.5 m
-#: the car behind (in the wake, with less grip) left the track in each of 4 races; at
-#: 2.0 m both cars finished (A 46.38 s, B 47.99 s; 1.5 m: A 45.95 s)
+#: m, the minimum-curvature line's distance to the limits of the car's centre: in a
+#: first version (the profile on the centerline's metres), at 1.5 m the car behind (in
+#: the wake, with less grip) left the track in each of 4 races and at 2.0 m both cars
+#: finished; now, at 2.0 m, A 46.92 s, B 48.53 s (scripts/check_racing_map.py)
 RACING_LINE_MARGIN_M = 2.0
 
 
