@@ -161,6 +161,16 @@ def solve_kkt_game(
     judged = set(game.followers)  # the cars whose best-response gain must vanish
     attempts = []
     fixed: dict[str, CarSolution] | None = None  # the last repair's fixed point (Nash)
+
+    def verified_fixed_point(cars: dict[str, CarSolution]) -> Solution | None:
+        """The fixed point ``cars`` as a solution if it passes the verification (the
+        attempt recorded either way), else None."""
+        candidate = fixed_point_solution(
+            kind, scenario, game, cars, solvers, options, meta, progress
+        )
+        attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
+        return candidate if judge_verification(candidate, options.exploit_tol) else None
+
     for attempt in range(repairs + 1):
         weight, schedule = (
             (1.0, options.eps_schedule)
@@ -176,12 +186,7 @@ def solve_kkt_game(
         attempts.append({"stages": stages})
         if not result.success or not options.verify:
             if fixed is not None and options.verify:  # the KKT solve from it failed
-                candidate = fixed_point_solution(
-                    kind, scenario, game, fixed, solvers, options, meta, progress
-                )
-                attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
-                if judge_verification(candidate, options.exploit_tol):
-                    solution = candidate
+                solution = verified_fixed_point(fixed) or solution
             break
         report, responses = verify_equilibrium(
             solution, solvers=solvers, starts=options.verify_starts, restarts=options.restarts
@@ -201,11 +206,8 @@ def solve_kkt_game(
             and r["exploitability_s"] > options.exploit_tol
         ]
         if bad and fixed is not None:
-            candidate = fixed_point_solution(
-                kind, scenario, game, fixed, solvers, options, meta, progress
-            )
-            attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
-            if judge_verification(candidate, options.exploit_tol):
+            candidate = verified_fixed_point(fixed)
+            if candidate is not None:
                 solution = candidate
                 break
             fixed = None
