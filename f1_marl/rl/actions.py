@@ -44,7 +44,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GAP_SCALE, V_SCALE
 from f1_marl.errors import F1MarlError
-from f1_marl.physics import centerline_speed, dec_force_max, external_power, mguk_mech_power
+from f1_marl.physics import centerline_speed, external_power, mguk_mech_power
 from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
 from f1_marl.policies import (
     CLOSE_GAP_S,
@@ -54,6 +54,7 @@ from f1_marl.policies import (
     line_feedback,
 )
 from f1_marl.rl.config import ACTION_MAPS
+from f1_marl.sim.core import mguk_dc_from_normalized, normalized_from_fuel_and_brake
 
 #: the maps whose lateral action comes from :class:`LineLaw` (raw observations needed)
 LAW_MAPS = ("line", "racing")
@@ -282,16 +283,12 @@ class LineLaw:
         plan = np.where(close, CLOSE_SPEED * plan, plan)
         goal = plan * (1.0 + RACING_SPEED_RANGE * actions[:, 0])
         step = np.minimum(node, ref.ds.size - 1)
-        mguk = actions[:, 1]
-        P_kdc = np.where(mguk >= 0.0, mguk * p.P_kdc_max, -mguk * p.P_kdc_min)
-        P_k = mguk_mech_power(P_kdc, p)
+        P_k = mguk_mech_power(mguk_dc_from_normalized(actions[:, 1], p), p)
         P_p = external_power(v, a_lat, 0.0, ref.theta[step], p) + p.m * v * v_c * (
             goal - v
         ) / ref.ds[step]
         P_f, P_brk = fuel_and_brake_for(P_p, P_k, p, P_g_max=ref.pg_peak)
-        brake_max = np.minimum(p.P_brk_max, v * dec_force_max(v, p))
-        throttle = np.clip(2.0 * P_f / p.P_f_max - 1.0, -1.0, 1.0)
-        brake = np.clip(2.0 * P_brk / np.maximum(brake_max, 1e-9) - 1.0, -1.0, 1.0)
+        throttle, brake = normalized_from_fuel_and_brake(P_f, P_brk, v, p)
         return throttle, brake, lateral
 
     def _steer(

@@ -219,6 +219,28 @@ def kdc_for_internal_power(P_i: Any, p: Any, ops: Any) -> Any:
     return mguk_dc_power_for_internal(ops.fmax(P_i, p.pi_floor), p, ops)
 
 
+def mguk_dc_from_normalized(mguk: Any, p: Any, ops: Any = NPX) -> Any:
+    """The normalized MGU-K action's electrical power P_kdc [W]: mguk P_kdc_max when
+    deploying (mguk >= 0), -mguk P_kdc_min when harvesting."""
+    return ops.where(mguk >= 0.0, mguk * p.P_kdc_max, -mguk * p.P_kdc_min)
+
+
+def brake_power_max(v: Any, p: Any, ops: Any = NPX) -> Any:
+    """The brake power [W] of the normalized brake action 1 at speed v [m/s]:
+    min(P_brk_max, v F_dec,max(v)), the tyres' full braking force."""
+    return ops.fmin(p.P_brk_max, v * dec_force_max(v, p))
+
+
+def normalized_from_fuel_and_brake(
+    P_f: Any, P_brk: Any, v: Any, p: Any, ops: Any = NPX
+) -> tuple[Any, Any]:
+    """The normalized (throttle, brake) [-1, 1] that :func:`controls_from_normalized`
+    maps onto fuel power P_f and brake power P_brk [W] at speed v [m/s] (clipped)."""
+    throttle = ops.clamp(2.0 * P_f / p.P_f_max - 1.0, -1.0, 1.0)
+    brake = ops.clamp(2.0 * P_brk / ops.fmax(brake_power_max(v, p, ops), 1e-9) - 1.0, -1.0, 1.0)
+    return throttle, brake
+
+
 def controls_from_normalized(
     x: State,
     throttle: Any,
@@ -245,14 +267,14 @@ def controls_from_normalized(
       [a_lat_min, a_lat_max].
     """
     lo, hi = p.u_low, p.u_high
-    P_kdc = ops.where(mguk >= 0.0, mguk * p.P_kdc_max, -mguk * p.P_kdc_min)
+    P_kdc = mguk_dc_from_normalized(mguk, p, ops)
     v = x.v
     grip = (1.0 - c_z) * lat_force_max(v, p) / p.m
     a_lat = v * centerline_speed(v, x.y, x.phi, gamma, ops) * gamma + lateral * grip
     return Control(
-        P_f=(0.5 * hi.P_f) * (throttle + 1.0),
+        P_f=(0.5 * p.P_f_max) * (throttle + 1.0),
         P_k=mguk_mech_power(P_kdc, p, ops),
-        P_brk=0.5 * (brake + 1.0) * ops.fmin(hi.P_brk, v * dec_force_max(v, p)),
+        P_brk=0.5 * (brake + 1.0) * brake_power_max(v, p, ops),
         P_K2ES=ops.fmin(P_kdc, hi.P_K2ES),
         a_lat=ops.clamp(ops.clamp(a_lat, -grip, grip), lo.a_lat, hi.a_lat),
     )
