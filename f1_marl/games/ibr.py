@@ -32,14 +32,12 @@ def best_response_sweep(
     starts: Sequence[str] = ("multipliers", "primal"),
     restarts: int = 1,
     history: list[dict] | None = None,
-    order: Sequence[str] | None = None,
 ) -> tuple[dict[str, CarSolution], float, bool]:
-    """One sweep of best responses in ``order`` (default: position order). Returns the
-    new strategies, the largest lap-time change [s] and whether every response
-    converged."""
+    """One sweep of best responses in position order. Returns the new strategies, the
+    largest lap-time change [s] and whether every response converged."""
     current = dict(current)
     worst, all_ok = 0.0, True
-    for car in order or position_order(solvers.scenario):
+    for car in position_order(solvers.scenario):
         sol, res, attempts = solvers.respond(car, current, starts=starts, restarts=restarts)
         if sol is None:
             all_ok = False
@@ -85,10 +83,8 @@ def iterated_best_response(
     first_starts: Sequence[str] = ("solo", "solo:+1.0", "solo:-1.0"),
     starts: Sequence[str] = ("multipliers", "primal"),
     restarts: int = 1,
-    order: Sequence[str] | None = None,
 ) -> Solution:
-    """Iterated best response from ``start`` (default: every car's solo lap), the cars
-    answering in ``order`` (default: position order, the car ahead first).
+    """Iterated best response from ``start`` (default: every car's solo lap).
 
     Converged (status ``fixed_point``) when a sweep after the first changes no lap time
     by more than ``tol`` [s] and every response converged. Each response is the best
@@ -100,11 +96,6 @@ def iterated_best_response(
     whole_number(max_sweeps, "iterated_best_response: max_sweeps", minimum=1)
     finite_number(tol, "iterated_best_response: tol", minimum=0.0)
     whole_number(restarts, "iterated_best_response: restarts", minimum=0)
-    if order is not None and sorted(order) != sorted(scenario.car_names):
-        raise ValueError(
-            f"iterated_best_response: order {list(order)} must name every car of "
-            f"{scenario.car_names} once"
-        )
     for kind in (
         *names(first_starts, "iterated_best_response: first_starts"),
         *names(starts, "iterated_best_response: starts"),
@@ -122,7 +113,6 @@ def iterated_best_response(
             starts=first_starts if sweep == 1 and start is None else starts,
             restarts=restarts,
             history=history,
-            order=order,
         )
         if not all_ok:
             status = "response_failed"

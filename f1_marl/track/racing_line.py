@@ -68,7 +68,7 @@ def min_curvature_line(mesh, w_car: float, margin_m: float = 1.5) -> RacingLine:
     ds = np.diff(s)
     ds_before = np.roll(ds, 1)  # interval i-1 (wrapping) before node i
     h = 0.5 * (ds + ds_before)
-    gamma_node = 0.5 * (gamma + np.roll(gamma, 1))
+    gamma_node = _node_gamma(gamma)[:-1]
     i = np.arange(n)
     rows = np.concatenate([i, i, i])
     cols = np.concatenate([(i - 1) % n, i, (i + 1) % n])
@@ -85,7 +85,7 @@ def min_curvature_line(mesh, w_car: float, margin_m: float = 1.5) -> RacingLine:
         y=readonly(y),
         phi=readonly(np.append(phi, phi[0])),
         kappa=readonly(np.append(kappa, kappa[0])),
-        gamma=readonly(np.append(gamma_node, gamma_node[0])),
+        gamma=readonly(_node_gamma(gamma)),
         margin_m=float(margin_m),
     )
 
@@ -101,11 +101,17 @@ def reference_line(
         raise InvalidParameterError(f"reference line must be one of {LINES}, got {line!r}")
     if line == "min-curvature":
         return min_curvature_line(mesh, w_car, margin_m)
-    gamma = np.asarray(mesh.curvature, dtype=float)
-    gamma_node = 0.5 * (gamma + np.roll(gamma, 1))
-    gamma_node = readonly(np.append(gamma_node, gamma_node[0]))
+    gamma_node = readonly(_node_gamma(np.asarray(mesh.curvature, dtype=float)))
     zero = readonly(np.zeros(gamma_node.size))
     return RacingLine(y=zero, phi=zero, kappa=gamma_node, gamma=gamma_node, margin_m=0.0)
+
+
+def _node_gamma(gamma: np.ndarray) -> np.ndarray:
+    """The centerline curvature [1/m] at the N nodes of a closed lap from its N-1
+    interval values: the mean of the two intervals at each node (the last node is the
+    first)."""
+    node = 0.5 * (gamma + np.roll(gamma, 1))
+    return np.append(node, node[0])
 
 
 def _least_squares(
