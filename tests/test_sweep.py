@@ -311,3 +311,149 @@ def test_cached_build_gives_the_fresh_solution_bit_for_bit():
     assert fresh.converged and again.converged
     for car in ("A", "B"):
         assert np.array_equal(fresh.car(car).states, again.car(car).states)
+
+
+def test_grid_neighbours_are_one_step_in_one_field(tmp_path):
+    spec = load_sweep(_write(tmp_path, """
+[sweep]
+game = "nash"
+neighbour_starts = true
+[base]
+mesh_n = 30
+[grid]
+gap = [0.1, 0.2, 0.3]
+B.dE_b_target = [0.0, -1.0e5]
+[[case]]
+name = "x"
+[[case]]
+name = "y"
+A.dE_b_target = -1.0e5
+"""))
+    names = {c.name: c for c in spec.cases}
+    assert len(names) == 12 and all(c.neighbour_starts for c in spec.cases)
+    middle = "x_gap=0.2_B.dE_b_target=0"
+    assert spec.neighbours[middle] == (
+        "x_gap=0.1_B.dE_b_target=0", "x_gap=0.3_B.dE_b_target=0", "x_gap=0.2_B.dE_b_target=-100000"
+    )
+    corner = "y_gap=0.1_B.dE_b_target=-100000"
+    assert spec.neighbours[corner] == ("y_gap=0.2_B.dE_b_target=-100000", "y_gap=0.1_B.dE_b_target=0")
+    # neighbours never cross [[case]] entries, and the relation is symmetric
+    for name, near in spec.neighbours.items():
+        assert all(n[0] == name[0] and name in spec.neighbours[n] for n in near)
+
+
+def test_neighbour_starts_setting_and_the_fingerprint(tmp_path):
+    plain = load_sweep(_write(tmp_path, "[sweep]\ngame = 'nash'\n", "p.toml")).cases[0]
+    off = load_sweep(_write(tmp_path, "[sweep]\ngame = 'nash'\nneighbour_starts = false\n",
+                            "f.toml")).cases[0]
+    on = load_sweep(_write(tmp_path, "[sweep]\ngame = 'nash'\nneighbour_starts = true\n",
+                           "t.toml")).cases[0]
+    assert off.fingerprint() == plain.fingerprint() != on.fingerprint()
+    import dataclasses
+
+    started = dataclasses.replace(on, start_from="cases/x.npz", start_case="x")
+    assert started.fingerprint() == on.fingerprint()  # where a run starts is not the case
+    assert Case.from_dict(json.loads(json.dumps(started.to_dict()))) == started
+    single = load_sweep(_write(tmp_path, "[sweep]\ngame = 'single'\nneighbour_starts = true\n",
+                               "s.toml")).cases[0]
+    assert single.neighbour_starts is False  # KKT games only
+    with pytest.raises(SweepSpecError, match="neighbour_starts"):
+        load_sweep(_write(tmp_path, "[sweep]\ngame = 'nash'\nneighbour_starts = 1\n", "b.toml"))
+
+
+def _failing_first(spec, calls, solve):
+    """An executor (run_sweep's engine hook) whose first run of every case but the first
+    fails, as Monza's hard cases do from their default start; ``solve(case, out_dir)``
+    gives the record otherwise."""
+    from f1_marl.fileio import append_jsonl
+
+    def executor(cases, out_dir, results, bar, verbose):
+        for case in cases:
+            bar.started(case.name)
+            calls.append((case.name, case.start_case))
+            if case.name != spec.cases[0].name and case.start_from is None:
+                record = {"case": case.name, "fingerprint": case.fingerprint(),
+                          "status": "not_verified", "converged": True, "verified": False,
+                          "lap_time_s": None}
+            else:
+                record = solve(case, out_dir)
+            append_jsonl(results, record)
+            bar.finished(record)
+
+    return executor
+
+
+def test_neighbour_passes_chain_along_the_grid_and_stop(tmp_path):
+    spec = load_sweep(_write(tmp_path, """
+[sweep]
+game = "nash"
+neighbour_starts = true
+[grid]
+B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5]
+"""))
+    names = [c.name for c in spec.cases]
+    fake_ok = lambda case, out: {"case": case.name, "fingerprint": case.fingerprint(),  # noqa: E731
+                                 "status": "Solve_Succeeded", "converged": True,
+                                 "verified": True, "solution": f"cases/{case.name}.npz"}
+    calls = []
+    lines = []
+    summary = run_sweep(spec, tmp_path / "out", jobs=1, progress=lines.append,
+                        executor=_failing_first(spec, calls, fake_ok))
+    # each round solves the next case from the one before it
+    assert calls[4:] == [(names[1], names[0]), (names[2], names[1]), (names[3], names[2])]
+    assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (4, 0, 3)
+    assert sum("neighbour starts" in line for line in lines) == 3
+    # a neighbour start that fails is not repeated, and solves nothing further on
+    calls.clear()
+    never = lambda case, out: {**fake_ok(case, out), "verified": case.start_from is None}  # noqa: E731
+    summary = run_sweep(spec, tmp_path / "again", jobs=1, progress=None,
+                        executor=_failing_first(spec, calls, never))
+    assert calls[4:] == [(names[1], names[0])]
+    assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (1, 3, 0)
+
+
+def test_a_failed_case_runs_again_from_a_verified_neighbour(tmp_path):
+    """The neighbour start solves the case for real: from the neighbour's solution,
+    with the case's own parameters, verified."""
+    from f1_marl.ocp.solution import Solution
+
+    spec = load_sweep(_write(tmp_path, """
+[sweep]
+game = "nash"
+neighbour_starts = true
+[base]
+mesh_n = 60
+gap = 0.5
+[grid]
+B.dE_b_target = [0.0, -2.0e5]
+"""))
+    first, hard = (c.name for c in spec.cases)
+    calls = []
+    summary = run_sweep(spec, tmp_path / "out", jobs=1, progress=None,
+                        executor=_failing_first(spec, calls, run_case))
+    assert calls == [(first, None), (hard, None), (hard, first)]
+    assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (2, 0, 1)
+    records = {r["case"]: r for r in read_jsonl(summary["results"])}
+    assert records[hard]["verified"] is True and records[hard]["start_case"] == first
+    solution = Solution.load(tmp_path / "out" / records[hard]["solution"])
+    assert solution.meta["start"]["neighbour"] == first
+    assert solution.cars["B"].params.dE_b_target == -2.0e5  # the case's own parameters
+    assert solution.car("B").energy_summary()["dE_b"] == pytest.approx(-2.0e5, abs=1.0)
+    assert solution.stats["start_s"] > 0
+    # a rerun finds every case finished
+    again = run_sweep(spec, tmp_path / "out", jobs=1, progress=None,
+                      executor=_failing_first(spec, calls, run_case))
+    assert (again["done"], again["skipped"], again["solved_from_neighbours"]) == (0, 2, 0)
+    # the Ray task form: the neighbour's file travels with the task, and only the
+    # case's own file comes back
+    from f1_marl.distributed.sweep import solve_case_files
+
+    import dataclasses
+
+    started = dataclasses.replace(spec.cases[1], start_from=records[first]["solution"],
+                                  start_case=first)
+    record, files = solve_case_files(
+        started.to_dict(), (tmp_path / "out" / records[first]["solution"]).read_bytes()
+    )
+    assert record["start_case"] == first and record["verified"] is True
+    assert list(files) == [records[hard]["solution"]]

@@ -32,20 +32,29 @@ MAX_RETRIES = 3
 _WORKER_CACHE: SolverCache | None = None  # one per Ray worker process
 
 
-def solve_case_files(case_data: dict[str, Any]) -> tuple[dict[str, Any], dict[str, bytes]]:
+def solve_case_files(
+    case_data: dict[str, Any], start_bytes: bytes | None = None
+) -> tuple[dict[str, Any], dict[str, bytes]]:
     """Run one case (``Case.to_dict()``) in a private folder; returns its record and
-    its files ``{path relative to OUT: bytes}``. The body of the sweep's Ray task."""
+    its files ``{path relative to OUT: bytes}``. The body of the sweep's Ray task.
+    ``start_bytes``: the file of the neighbour's solution a neighbour start reads
+    (``case.start_from``), carried with the task (no shared file system)."""
     global _WORKER_CACHE
     if _WORKER_CACHE is None:
         _WORKER_CACHE = SolverCache()
     case = Case.from_dict(case_data)
     with tempfile.TemporaryDirectory(prefix="f1_marl-case-") as tmp:
+        start = None
+        if case.start_from is not None and start_bytes is not None:
+            start = Path(tmp, case.start_from)
+            start.parent.mkdir(parents=True, exist_ok=True)
+            start.write_bytes(start_bytes)
         record = run_case(case, tmp, cache=_WORKER_CACHE)
         record["ray_node"] = _node_id()
         files = {
             str(p.relative_to(tmp)): p.read_bytes()
             for p in sorted(Path(tmp, "cases").glob("*"))
-            if p.is_file() and not p.name.startswith(".")
+            if p.is_file() and not p.name.startswith(".") and p != start
         }
     return record, files
 
@@ -89,7 +98,9 @@ class RayExecutor:
                 cap = self.max_in_flight or cluster_cpus(ray)
                 while waiting and len(pending) < cap:
                     case = waiting.pop(0)
-                    pending[self.task.remote(case.to_dict())] = case
+                    start = None if case.start_from is None else (out_dir / case.start_from)
+                    start_bytes = start.read_bytes() if start is not None else None
+                    pending[self.task.remote(case.to_dict(), start_bytes)] = case
                     bar.started(case.name)
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
                 for ref in ready:

@@ -83,7 +83,39 @@ def solution_figures(solution, tol: float) -> dict[str, Any]:
     return out
 
 
-def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: Progress | None):
+def neighbour_start(
+    case: Case, scenario: Scenario, out_dir: Path, options, solvers, progress: Progress | None
+) -> tuple[dict, dict]:
+    """The KKT start of ``case`` from its verified neighbour's solution
+    (``case.start_from``, relative to ``out_dir``): the neighbour's laps with the case's
+    own vehicle parameters, then ``options.start_sweeps`` sweeps of best responses in
+    ``scenario`` (warm starts from those laps). Returns the cars and a record."""
+    from f1_marl.games.ibr import iterated_best_response
+    from f1_marl.ocp.solution import Solution
+
+    path = out_dir / case.start_from
+    neighbour = Solution.load(path)
+    missing = sorted(set(scenario.car_names) - set(neighbour.cars))
+    if missing:
+        raise ValueError(f"{path}: the neighbour's solution has no car {missing}")
+    cars = {n: replace(neighbour.cars[n], params=scenario.car(n).params)
+            for n in scenario.car_names}
+    if progress:
+        progress(f"start from the neighbour {case.start_case} ({path.name})")
+    ibr = iterated_best_response(
+        scenario,
+        start=cars,
+        max_sweeps=options.start_sweeps,
+        solvers=solvers,
+        starts=("multipliers", "primal"),
+        restarts=0,
+    )
+    return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"],
+                      "neighbour": case.start_case}
+
+
+def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: Progress | None,
+           out_dir: Path):
     """[(file label, Solution)] of the case, and extra record fields."""
     if case.game == "single":
         car = case.car or scenario.cars[0].name
@@ -120,7 +152,23 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
         kwargs["game"] = cache.game_nlp(scenario, leaders, options.game_solver)
         # the solution's build_s counts the reused build; this says it was not spent
         extra["build_reused_s"] = cache.saved_build_s - saved
-    return [("", solve_game(case.game, scenario, **kwargs))], extra
+    start_record = None
+    if case.start_from is not None:
+        from f1_marl.games.response import ResponseSolvers
+
+        t0 = time.perf_counter()
+        kwargs["solvers"] = ResponseSolvers(scenario, options.car_solver, progress, options.jobs)
+        kwargs["start"], start_record = neighbour_start(
+            case, scenario, out_dir, options, kwargs["solvers"], progress
+        )
+        start_record["start_s"] = time.perf_counter() - t0
+        extra["start_case"] = case.start_case
+    solution = solve_game(case.game, scenario, **kwargs)
+    if start_record is not None:
+        solution.meta["start"] = start_record
+        solution.stats["start_s"] = start_record["start_s"]
+        solution.stats["total_s"] = solution.stats.get("total_s", 0.0) + start_record["start_s"]
+    return [("", solution)], extra
 
 
 def run_case(
@@ -145,7 +193,7 @@ def run_case(
     }
     try:
         scenario = case.build_scenario()
-        parts, extra = _solve(case, scenario, cache, progress)
+        parts, extra = _solve(case, scenario, cache, progress, Path(out_dir))
     except Exception as exc:  # a failed case is a record; the sweep goes on
         where = traceback.extract_tb(exc.__traceback__)[-1]
         record.update(

@@ -17,6 +17,7 @@ and cases are handed out grouped by problem structure so that builds are reused.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import os
 import queue
@@ -257,14 +258,21 @@ def run_sweep(
         progress(f"sweep {spec.name!r}: {len(spec.cases)} cases, {skipped} finished before, "
                  f"{len(todo)} to run on {bar.jobs} process(es); results in {results}")
     t0 = time.perf_counter()
-    ordered = _structure_order(todo)
     say = progress if verbose else None
-    if executor is not None:
-        executor(ordered, out_dir, results, bar, verbose)
-    elif bar.jobs == 1:
-        _run_inline(ordered, out_dir, results, bar, say, reuse_builds)
-    else:
-        _run_parallel(ordered, out_dir, results, bar, bar.jobs, verbose, reuse_builds)
+
+    def run(cases: list[Case], bar: _Progress) -> None:
+        ordered = _structure_order(cases)
+        if executor is not None:
+            executor(ordered, out_dir, results, bar, verbose)
+        elif bar.jobs == 1:
+            _run_inline(ordered, out_dir, results, bar, say, reuse_builds)
+        else:
+            _run_parallel(ordered, out_dir, results, bar, bar.jobs, verbose, reuse_builds)
+
+    run(todo, bar)
+    retried = _neighbour_passes(spec, out_dir, {c.name for c in todo}, jobs, progress, run)
+    bar.done += retried
+    bar.failed -= retried
     return {
         "sweep": spec.name,
         "cases": len(spec.cases),
@@ -274,4 +282,48 @@ def run_sweep(
         "results": str(results),
         "wall_s": time.perf_counter() - t0,
         "build_reused_s": bar.reused_s,
+        "solved_from_neighbours": retried,
     }
+
+
+def _neighbour_passes(
+    spec: SweepSpec,
+    out_dir: Path,
+    ran: set[str],
+    jobs: int,
+    progress: Progress | None,
+    run: Callable[[list[Case], _Progress], None],
+) -> int:
+    """Rounds of neighbour starts (the module docstring of :mod:`f1_marl.sweep.spec`):
+    each failed case of ``ran`` whose case has ``neighbour_starts`` runs again from the
+    first verified neighbour it has not tried, until a round solves none. Returns the
+    number of cases solved this way."""
+    by_name = {c.name: c for c in spec.cases}
+    tried: set[tuple[str, str]] = set()
+    solved = 0
+    while True:
+        records = finished_records(out_dir)
+        retry = []
+        for name in sorted(ran):
+            case, record = by_name[name], records.get(name)
+            if not case.neighbour_starts or record is None or case_record_ok(record):
+                continue
+            for near in spec.neighbours.get(name, ()):
+                got = records.get(near)
+                if (name, near) in tried or got is None or not case_record_ok(got):
+                    continue
+                if not got.get("solution"):
+                    continue
+                tried.add((name, near))
+                retry.append(dataclasses.replace(
+                    case, start_from=got["solution"], start_case=near
+                ))
+                break
+        if not retry:
+            return solved
+        if progress:
+            progress(f"neighbour starts: {len(retry)} failed case(s) run again from a "
+                     "verified neighbour: " + ", ".join(f"{c.name} <- {c.start_case}" for c in retry))
+        bar = _Progress(len(spec.cases), len(retry), min(jobs, len(retry)), progress)
+        run(retry, bar)
+        solved += bar.done

@@ -14,6 +14,8 @@ File format (TOML; energies in J, times in s, like the scenario files)::
     eps_schedule = [1e-6]        # KKT games: Scholtes relaxation per stage
     repairs = 2                  # KKT games: repaired re-solves at most (GameOptions)
     repair_responses = 6         # KKT games: best responses per repair at most
+    neighbour_starts = false     # KKT games: retry a failed case from a verified
+                                 # neighbour's solution (see below)
 
     [base]                       # overrides applied to every case
     track = "Monza"
@@ -32,6 +34,18 @@ Override keys: the scenario fields ``track``, ``mesh_n``, ``mesh_refinement``, `
 ``v_init``, ``phi_init``, the reset ranges ``*_range = [low, high]``), its ``preset`` or
 any vehicle parameter; and ``game``, ``leader``, ``car``. A case applies, in order: the scenario fields, each car's preset,
 ``gap``, then the per-car fields (so ``B.t_init`` wins over ``gap``).
+
+Neighbour starts (``neighbour_starts = true``, Nash and Stackelberg): two cases are
+neighbours when they differ in one grid field only, by one step of its list. After
+the sweep's cases have run, a case of this run that failed (not converged or not
+verified) is run again from a verified neighbour's solution: the neighbour's laps,
+given the case's own vehicle parameters, answered by ``start_sweeps`` sweeps of best
+responses in the case's scenario, are the KKT start instead of the sweeps from the solo
+laps. Along a sweep parameter the equilibria move continuously where their structure
+(who passes whom where) stays; a start in the right structure is what a hard case
+lacks (Monza, case study 3). Each neighbour is tried once; a case it solves can start
+its own failed neighbours, until a round solves nothing more. The record says which
+neighbour started it (``start_case``).
 """
 
 from __future__ import annotations
@@ -68,11 +82,15 @@ _SWEEP_KEYS = {
     "eps_schedule",
     "repairs",
     "repair_responses",
+    "neighbour_starts",
     *GAME_KEYS,
 }
 #: [sweep] fields passed to the KKT games' GameOptions (integers; minimum)
 REPAIR_KEYS = {"repairs": 0, "repair_responses": 1}
 _TABLES = {"sweep", "base", "grid", "case"}
+#: Case fields that are not part of its fingerprint (the name, how the overrides were
+#: spelt, the base scenario's file: the resolved scenario is; and the runner's start)
+_NOT_FINGERPRINTED = ("name", "overrides", "scenario", "start_from", "start_case")
 _NAME_OK = re.compile(r"^[A-Za-z0-9._=+-]+$")
 
 
@@ -95,6 +113,11 @@ class Case:
     eps_schedule: tuple[float, ...] | None = None
     repairs: int | None = None  # KKT games: GameOptions.repairs (None: its default)
     repair_responses: int | None = None  # ... and GameOptions.repair_responses
+    neighbour_starts: bool = False  # KKT games: failed cases retried from neighbours
+    # Set by the runner, not by the file: the solution (path relative to the sweep's
+    # folder) and name of the verified neighbour this run starts from.
+    start_from: str | None = None
+    start_case: str | None = None
 
     def build_scenario(self) -> Scenario:
         """The case's scenario: the base scenario with the overrides applied."""
@@ -122,11 +145,12 @@ class Case:
         with the same fingerprint give the same result; the name is not part of it."""
         scenario = scenario_to_dict(self.build_scenario())
         scenario.pop("source", None)
-        what = {k: v for k, v in self.to_dict().items() if k not in ("name", "overrides")}
-        what.pop("scenario")
+        what = {k: v for k, v in self.to_dict().items() if k not in _NOT_FINGERPRINTED}
         for key in REPAIR_KEYS:  # unset: as before these fields existed (resumable)
             if what[key] is None:
                 del what[key]
+        if not what["neighbour_starts"]:
+            del what["neighbour_starts"]
         text = json.dumps({"scenario": scenario, **what}, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -139,6 +163,8 @@ class SweepSpec:
     source: str
     cases: tuple[Case, ...]
     description: str = ""
+    #: case name -> its neighbours' names (one grid field one step apart), in grid order
+    neighbours: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
 
     def case(self, name: str) -> Case:
         """The case called ``name``."""
@@ -283,8 +309,9 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
             options[key] = head[key]
     for key, value in options.items():
         _check_value(key, value, cars, source, "[sweep]")
-    if "verify" in head and not isinstance(head["verify"], bool):
-        raise _fail(source, "[sweep]", "field 'verify' must be true or false")
+    for key in ("verify", "neighbour_starts"):
+        if key in head and not isinstance(head[key], bool):
+            raise _fail(source, "[sweep]", f"field {key!r} must be true or false")
     tol = head.get("exploit_tol", 1e-3)
     if not _is_number(tol) or tol <= 0:
         raise _fail(source, "[sweep]", f"field 'exploit_tol' must be a number > 0, got {tol!r}")
@@ -337,8 +364,10 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
 
     keys = list(grid)
     cases: list[Case] = []
-    for name, own in entries:
-        for point in itertools.product(*(grid[k] for k in keys)):
+    at: dict[tuple[int, tuple[int, ...]], str] = {}  # (entry, grid indices) -> case name
+    for entry, (name, own) in enumerate(entries):
+        for index in itertools.product(*(range(len(grid[k])) for k in keys)):
+            point = tuple(grid[k][i] for k, i in zip(keys, index, strict=True))
             varying = own + list(zip(keys, point))
             merged = {**options, **base, **dict(varying)}
             grid_part = list(zip(keys, point))
@@ -362,8 +391,11 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
                     eps_schedule=None if eps is None else tuple(float(e) for e in eps),
                     repairs=head.get("repairs"),
                     repair_responses=head.get("repair_responses"),
+                    neighbour_starts=head.get("neighbour_starts", False)
+                    and game in ("nash", "stackelberg"),
                 )
             )
+            at[(entry, index)] = case_name
     names = [c.name for c in cases]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -386,7 +418,23 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
         source=source,
         cases=tuple(cases),
         description=head.get("description", ""),
+        neighbours=_grid_neighbours(at),
     )
+
+
+def _grid_neighbours(at: dict[tuple[int, tuple[int, ...]], str]) -> dict[str, tuple[str, ...]]:
+    """Each case's neighbours: the cases of the same [[case]] entry whose grid indices
+    differ in one field by one step (lower step first, fields in grid order)."""
+    out: dict[str, tuple[str, ...]] = {}
+    for (entry, index), name in at.items():
+        near = []
+        for axis in range(len(index)):
+            for step in (-1, 1):
+                moved = index[:axis] + (index[axis] + step,) + index[axis + 1 :]
+                if (entry, moved) in at:
+                    near.append(at[(entry, moved)])
+        out[name] = tuple(near)
+    return out
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
