@@ -362,3 +362,47 @@ def test_parallel_starts_give_the_serial_response_bit_for_bit(scenario, solvers)
     assert GameOptions(jobs=2).jobs == 2
     with pytest.raises(Exception, match="'jobs'"):
         GameOptions(jobs=0)
+
+
+def test_pooled_responses_of_every_car_and_deferred_work(scenario, solvers):
+    """A verification's responses of both cars in one pool of two processes are the
+    car-by-car serial ones, bit for bit; deferred work runs once, in this process,
+    while the workers solve (or when asked, if no parallel response comes)."""
+    import os
+
+    from f1_marl.games.parallel import fork_available
+    from f1_marl.games.response import THOROUGH_STARTS
+
+    if not fork_available():
+        pytest.skip("no fork on this platform: the serial loop runs")
+    solo = {c: solvers.solo(c) for c in scenario.car_names}
+    serial = {c: solvers.respond(c, solo, starts=THOROUGH_STARTS, restarts=1) for c in "AB"}
+    ran = []
+    solvers.defer(lambda: ran.append(os.getpid()))
+    pooled = solvers.respond_each(["A", "B"], solo, starts=THOROUGH_STARTS, restarts=1, jobs=2)
+    assert ran == [os.getpid()]  # run by the parent during the pool, exactly once
+    for car in "AB":
+        assert np.array_equal(serial[car][0].w, pooled[car][0].w)
+        assert [a.as_dict() for a in serial[car][2]] == [a.as_dict() for a in pooled[car][2]]
+    solvers.run_deferred()
+    assert ran == [os.getpid()]
+    solvers.defer(lambda: ran.append(0))
+    solvers.respond("A", solo, starts=["multipliers"])  # one start: no pool
+    assert ran == [os.getpid()]
+    solvers.run_deferred()
+    assert ran == [os.getpid(), 0]
+
+
+def test_nash_with_parallel_starts_and_its_build_deferred_is_the_serial_nash(scenario, nash):
+    """GameOptions(jobs=2): the start point's and the verification's responses in two
+    processes, the game NLP built by the parent while they solve; the same equilibrium
+    as the serial solve, bit for bit."""
+    from f1_marl.games.parallel import fork_available
+
+    if not fork_available():
+        pytest.skip("no fork on this platform: the serial loop runs")
+    fast = solve_nash(scenario, options=GameOptions(jobs=2))
+    assert fast.lap_times() == nash.lap_times()
+    for car in scenario.car_names:
+        assert np.array_equal(fast.cars[car].w, nash.cars[car].w)
+    assert fast.meta["exploitability_s"] == nash.meta["exploitability_s"]

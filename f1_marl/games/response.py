@@ -77,6 +77,21 @@ class ResponseSolvers:
     _response: dict[str, CarSolver] = field(default_factory=dict)
     _solo_solver: dict[str, CarSolver] = field(default_factory=dict)
     _solo: dict[str, CarSolution] = field(default_factory=dict)
+    _deferred: list[Callable[[], None]] = field(default_factory=list, repr=False)
+
+    def defer(self, task: Callable[[], None]) -> None:
+        """Run ``task`` in this process while the workers of the next parallel response
+        solve (this process only waits for them then), or at :meth:`run_deferred`,
+        whichever comes first. For work that the later steps need but the responses do
+        not (a game NLP's build, ``strategy.solve_kkt_game``): it fills the parent's
+        idle time. Started only after the workers are forked, so no thread or half-built
+        state is ever forked."""
+        self._deferred.append(task)
+
+    def run_deferred(self) -> None:
+        """Run the deferred tasks now (in order; each once)."""
+        while self._deferred:
+            self._deferred.pop(0)()
 
     def solver(self, car: str) -> CarSolver:
         """The best-response solver of ``car`` (every other car fixed)."""
@@ -119,21 +134,39 @@ class ResponseSolvers:
         starts in ``jobs`` processes (default ``self.jobs``; the same result); when
         none converged, over ``fallback_starts``.
         Returns (best solution or None, its result, every attempt)."""
-        from f1_marl.games.parallel import fork_available, respond_in_parallel
+        return self.respond_each([car], current, starts=starts, restarts=restarts, tol=tol,
+                                 jobs=jobs)[car]
+
+    def respond_each(
+        self,
+        cars: Sequence[str],
+        current: dict[str, CarSolution],
+        *,
+        starts: Sequence[str] = ("multipliers", "primal"),
+        restarts: int = 0,
+        tol: float = 1e-4,
+        jobs: int | None = None,
+    ) -> dict[str, tuple[CarSolution | None, NlpResult | None, list[Attempt]]]:
+        """:meth:`respond` of each of ``cars`` to the others as they are in ``current``
+        (the responses are independent: a verification's). With ``jobs`` > 1 every
+        start of every car goes into one pool of processes (the same results as car by
+        car, in less time: the cars' short solves fill the gaps of the long ones)."""
+        from f1_marl.games.parallel import fork_available, respond_each_in_parallel
 
         jobs = self.jobs if jobs is None else jobs
-        if jobs > 1 and len(starts) > 1 and fork_available():
-            best, res, attempts = respond_in_parallel(
-                self, car, current, starts, restarts, tol, jobs
+        if jobs > 1 and len(cars) * len(starts) > 1 and fork_available():
+            results = respond_each_in_parallel(
+                self, cars, current, starts, restarts, tol, jobs
             )
         else:
-            best, res, attempts = self.respond_here(car, current, starts, restarts, tol)
+            results = {c: self.respond_here(c, current, starts, restarts, tol) for c in cars}
         extra = [s for s in self.fallback_starts if s not in starts]
-        if best is None and extra:  # no start converged: alongside or behind the other car
-            self.say(f"  best response {car}: no start converged, trying {extra}")
-            best, res, more = self.respond_here(car, current, extra, restarts, tol)
-            attempts = attempts + more
-        return best, res, attempts
+        for car, (best, res, attempts) in results.items():
+            if best is None and extra:  # no start converged: alongside or behind the other car
+                self.say(f"  best response {car}: no start converged, trying {extra}")
+                best, res, more = self.respond_here(car, current, extra, restarts, tol)
+                results[car] = (best, res, attempts + more)
+        return results
 
     def respond_here(
         self,

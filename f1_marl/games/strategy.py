@@ -146,17 +146,30 @@ def solve_kkt_game(
     t0 = time.perf_counter()
     solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress, options.jobs)
     meta = dict(meta)
+    built: list[GameNLP] = [] if game is None else [game]
+
+    def build() -> None:
+        built.append(
+            GameNLP(
+                scenario,
+                leaders=tuple(leaders),
+                followers=followers,
+                leader_bound=leader_bound is not None,
+                options=options.game_solver,
+            )
+        )
+
     if start is None:
+        if not built and solvers.jobs > 1:
+            # built by this process while the start point's parallel responses solve
+            # (Catalunya: most of the 20 s build in the parent's idle time)
+            solvers.defer(build)
         start, meta["start"] = ibr_start(scenario, options, solvers)
     start_s = time.perf_counter() - t0
-    if game is None:
-        game = GameNLP(
-            scenario,
-            leaders=tuple(leaders),
-            followers=followers,
-            leader_bound=leader_bound is not None,
-            options=options.game_solver,
-        )
+    solvers.run_deferred()
+    if not built:
+        build()
+    game = built[0]
     bound = np.inf if leader_bound is None else float(leader_bound)
     judged = set(game.followers)  # the cars whose best-response gain must vanish
     attempts = []

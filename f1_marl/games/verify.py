@@ -39,9 +39,11 @@ def verify_equilibrium(
     solvers = solvers or ResponseSolvers(solution.scenario)
     report: dict[str, dict] = {}
     responses: dict[str, CarSolution] = {}
-    for car in cars or solution.scenario.car_names:
+    chosen = list(cars or solution.scenario.car_names)
+    answers = solvers.respond_each(chosen, solution.cars, starts=starts, restarts=restarts)
+    for car in chosen:
         eq = solution.cars[car]
-        best, _, attempts = solvers.respond(car, solution.cars, starts=starts, restarts=restarts)
+        best, _, attempts = answers[car]
         report[car] = {
             "equilibrium_lap_s": eq.lap_time,
             "best_response_lap_s": None if best is None else best.lap_time,
