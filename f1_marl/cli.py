@@ -8,6 +8,7 @@ printed is one JSON object (progress lines come before it).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -88,6 +89,12 @@ def _parser() -> argparse.ArgumentParser:
         help="Scholtes relaxation schedule of the KKT games (each > 0)",
     )
     solve.add_argument("--no-verify", action="store_true", help="skip the exploitability check")
+    solve.add_argument(
+        "--jobs",
+        type=_checked(whole_number, minimum=1),
+        help="games: processes for the best responses' starts (default: the core count; "
+        "the same result as 1)",
+    )
     solve.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
     solve.add_argument("--out", default="out", help="output folder (solution .npz and .png)")
     solve.add_argument("--no-plot", action="store_true", help="do not save a figure")
@@ -125,6 +132,7 @@ def _check_solve_arguments(parser: argparse.ArgumentParser, args: argparse.Names
         "--leader": (args.leader, ("stackelberg",)),
         "--car": (args.car, ("single",)),
         "--eps": (args.eps, ("nash", "stackelberg", "refined")),
+        "--jobs": (args.jobs, ("nash", "stackelberg", "refined", "ibr")),
     }
     for option, (value, games) in only.items():
         if value is not None and args.game not in games:
@@ -264,15 +272,19 @@ def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
         verify=not args.no_verify,
         car_solver=car_opts,
         game_solver=replace(GameOptions().game_solver, linear_solver=args.linear_solver),
+        jobs=args.jobs or os.cpu_count() or 1,
     )
     if args.eps:
         game_opts = replace(game_opts, eps_schedule=tuple(args.eps))
     if args.game == "ibr":
         from f1_marl.games.verify import judge_verification, verify_equilibrium
 
-        solution = solve_game("ibr", scenario, options=car_opts, progress=say)
+        from f1_marl.games.response import ResponseSolvers
+
+        solvers = ResponseSolvers(scenario, car_opts, say, game_opts.jobs)
+        solution = solve_game("ibr", scenario, solvers=solvers, progress=say)
         if not args.no_verify:
-            verify_equilibrium(solution, restarts=1)
+            verify_equilibrium(solution, restarts=1, solvers=solvers)
             judge_verification(solution, game_opts.exploit_tol)
     elif args.game in ("nash", "stackelberg"):
         leader = {"leader": args.leader} if args.game == "stackelberg" else {}

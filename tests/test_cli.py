@@ -53,6 +53,8 @@ def test_solve_nash_json_with_gap_and_energy_target(tmp_path, capsys):
             "0.6",
             "--energy-target",
             "B=-0.5",
+            "--jobs",
+            "2",
             "--out",
             str(tmp_path),
             "--json",
@@ -221,6 +223,7 @@ def test_a_folder_in_place_of_the_result_file_is_refused_before_solving(
         (["--n", "ten"], "--n"),
         (["--leader", "A"], "--leader"),  # nash has no leader: not silently ignored
         (["--car", "B"], "--car"),
+        (["--jobs", "0"], "--jobs"),
     ],
 )
 def test_bad_solve_arguments_are_usage_errors(argv, argument, capsys):
@@ -291,3 +294,9 @@ def test_ctrl_c_stops_a_game_with_exit_130_and_saves_nothing(tmp_path):
     assert "interrupted" in err and "Traceback" not in err
     assert '"converged"' not in rest  # nothing reported as a result ...
     assert not list(out.glob("*.npz"))  # ... nor saved
+
+
+def test_jobs_is_for_games_only(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["solve", "single", "--jobs", "2"])
+    assert info.value.code == 2 and "argument --jobs: only for" in capsys.readouterr().err
