@@ -406,3 +406,43 @@ def test_nash_with_parallel_starts_and_its_build_deferred_is_the_serial_nash(sce
     for car in scenario.car_names:
         assert np.array_equal(fast.cars[car].w, nash.cars[car].w)
     assert fast.meta["exploitability_s"] == nash.meta["exploitability_s"]
+
+
+def test_resampled_trajectory_on_another_mesh(nash):
+    from f1_marl.games.continuation import resampled
+
+    car = nash.cars["B"]
+    s = nash.s
+    same = resampled(car, s, s)
+    assert np.array_equal(same.states, car.states) and same.w is None and same.lam_g is None
+    fine = np.empty(2 * s.size - 1)
+    fine[::2], fine[1::2] = s, 0.5 * (s[1:] + s[:-1])
+    moved = resampled(car, s, fine)
+    assert moved.states.shape == (7, fine.size) and moved.controls.shape == (5, fine.size - 1)
+    assert moved.lap_time == pytest.approx(car.lap_time, abs=1e-9)  # end points kept
+    assert np.allclose(moved.states[:, ::2], car.states)  # the old nodes are on the new mesh
+    with pytest.raises(ValueError, match="different laps"):
+        resampled(car, s, fine * 1.01)
+    with pytest.raises(ValueError, match="nodes"):
+        resampled(car, fine, s)
+
+
+def test_mesh_continuation_starts_the_fine_game_from_the_coarse_equilibrium(scenario, nash):
+    """GameOptions(coarse_mesh_n=40): Nash at N = 40, moved to N = 60 and answered there,
+    then the KKT solve at 60: verified, and the equilibrium the direct solve finds."""
+    from f1_marl.errors import SolverError
+
+    cont = solve_nash(scenario, options=GameOptions(coarse_mesh_n=40))
+    assert cont.converged and cont.meta["verified"] is True
+    start = cont.meta["start"]
+    assert start["coarse_mesh_n"] == 40 and start["coarse_verified"] is True
+    for car in scenario.car_names:
+        assert cont.lap_times()[car] == pytest.approx(nash.lap_times()[car], abs=2e-3)
+    with pytest.raises(ValueError, match="coarse_mesh_n"):
+        solve_nash(scenario, options=GameOptions(coarse_mesh_n=60))
+    with pytest.raises(Exception, match="coarse_mesh_n"):
+        GameOptions(coarse_mesh_n=5)
+    # a coarse game that is no verified equilibrium is no start (N = 30: A 1.76 s)
+    with pytest.raises(SolverError, match="not a verified equilibrium"):
+        solve_nash(scenario.with_car("B", t_init=0.5).replace(mesh_n=60),
+                   options=GameOptions(coarse_mesh_n=30))

@@ -34,6 +34,9 @@ class GameOptions:
     repair_eps_schedule: Sequence[float] = (1e-6,)
     jobs: int = 1  # processes for the starts of every best response (same results)
     repair_responses: int = 6  # best responses a repair computes before the KKT re-solve, at most
+    # Mesh continuation (f1_marl.games.continuation): the game first solved on a mesh of
+    # this many nodes, its equilibrium the start of the solve on the scenario's mesh
+    coarse_mesh_n: int | None = None
     # The outer NLP is a relaxed MPCC: its overall error stalls near 1e-9, so it stops at
     # 1e-8 (the constraint violation, which the replay needs small, stays at 1e-10).
     game_solver: SolverOptions = field(
@@ -74,6 +77,8 @@ class GameOptions:
         whole_number(self.repairs, f"{where} 'repairs'", minimum=0)
         whole_number(self.repair_responses, f"{where} 'repair_responses'", minimum=1)
         whole_number(self.jobs, f"{where} 'jobs'", minimum=1)
+        if self.coarse_mesh_n is not None:
+            whole_number(self.coarse_mesh_n, f"{where} 'coarse_mesh_n'", minimum=10)
         finite_number(self.repair_cost_weight, f"{where} 'repair_cost_weight'", minimum=0.0)
         for name in ("game_solver", "car_solver"):
             if not isinstance(getattr(self, name), SolverOptions):

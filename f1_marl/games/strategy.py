@@ -4,7 +4,8 @@ point, Scholtes stages, verification, repair, statistics, and the error on failu
 1. start point: iterated best response from the solo laps (``options.start_sweeps``
    sweeps, every response from several starts), so each car's strategy is a best
    response to the others and carries its IPOPT multipliers, mapped into the KKT
-   variables;
+   variables; with ``options.coarse_mesh_n``, from the same game's equilibrium on a
+   coarser mesh instead (:mod:`f1_marl.games.continuation`);
 2. the game NLP (:class:`~f1_marl.games.game.GameNLP`) solved stage by stage over
    ``options.eps_schedule``, each stage warm-started from the previous one;
 3. verification (:mod:`f1_marl.games.verify`): every car's best response to the others;
@@ -164,7 +165,15 @@ def solve_kkt_game(
             # built by this process while the start point's parallel responses solve
             # (Catalunya: most of the 20 s build in the parent's idle time)
             solvers.defer(build)
-        start, meta["start"] = ibr_start(scenario, options, solvers)
+        if options.coarse_mesh_n is not None and leader_bound is None:
+            from f1_marl.games.continuation import coarse_start
+
+            leader = {"leader": leaders[0]} if kind == "stackelberg" else {}
+            start, meta["start"] = coarse_start(
+                kind, scenario, options, solvers, progress, **leader
+            )
+        else:
+            start, meta["start"] = ibr_start(scenario, options, solvers)
     start_s = time.perf_counter() - t0
     solvers.run_deferred()
     if not built:
