@@ -118,26 +118,27 @@ def record(sol: Solution) -> dict:
         "total_s": st.get("total_s"),
         "stages": sol.meta.get("stages"),
         "attempts": sol.meta.get("attempts"),
+        "verified": sol.meta.get("verified"),
+        "start": {k: v for k, v in (sol.meta.get("start") or {}).items() if k != "history"},
     }
 
 
 def run_case(
-    case: str, track: str, n: int | None, gap: float, say, jobs: int = 1
+    case: str, track: str, n: int | None, gap: float, say, options: GameOptions
 ) -> tuple[dict, list]:
-    """Solve one case (every best response's starts in ``jobs`` processes); returns its
-    record and the solutions to save."""
+    """Solve one case with ``options``; returns its record and the solutions to save."""
     behind = "A" if "A_behind" in case else "B"
     ahead = "B" if behind == "A" else "A"
     sc = scenario_for(track, n, behind, gap)
     if case.startswith("nash"):
-        sol = solve_nash(sc, options=GameOptions(jobs=jobs), progress=say)
+        sol = solve_nash(sc, options=options, progress=say)
         rec = record(sol)
         rec["situations"] = situations(sol, behind, ahead)
         return rec, [(case, sol)]
     if case.startswith("sg"):
-        sol = solve_stackelberg(sc, behind, options=GameOptions(jobs=jobs), progress=say)
+        sol = solve_stackelberg(sc, behind, options=options, progress=say)
         return record(sol), [(case, sol)]
-    refined = solve_refined(sc, options=GameOptions(jobs=jobs), progress=say)
+    refined = solve_refined(sc, options=options, progress=say)
     games = [record(g) for _, _, g in refined.games()]
     nash_laps = games[0]["lap_time_s"]
     rec = {
@@ -194,8 +195,16 @@ def main() -> None:
     parser.add_argument(
         "--jobs", type=int, default=1, help="processes for every best response's starts"
     )
+    parser.add_argument(
+        "--coarse-n", type=int, default=None,
+        help="mesh continuation: start from the game solved at this N (GameOptions.coarse_mesh_n)",
+    )
+    parser.add_argument("--repairs", type=int, default=GameOptions.repairs)
+    parser.add_argument("--repair-responses", type=int, default=GameOptions.repair_responses)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    options = GameOptions(jobs=args.jobs, coarse_mesh_n=args.coarse_n, repairs=args.repairs,
+                          repair_responses=args.repair_responses)
     out = Path(args.out or f"out/bench_games_{Path(args.track).stem}_{args.n or 'default'}")
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"
@@ -219,7 +228,7 @@ def main() -> None:
                 def say(text: str, t0=t0, case=case) -> None:
                     print(f"[{case} {time.perf_counter() - t0:7.1f} s] {text}", flush=True)
 
-                rec, sols = run_case(case, args.track, args.n, args.gap, say, args.jobs)
+                rec, sols = run_case(case, args.track, args.n, args.gap, say, options)
                 watch.raise_if_requested()  # an interrupted solve is never a result
                 for name, sol in sols:
                     sol.save(out / f"{name}.npz")
@@ -232,6 +241,9 @@ def main() -> None:
                     n=args.n,
                     gap_s=args.gap,
                     jobs=args.jobs,
+                    coarse_n=args.coarse_n,
+                    repairs=args.repairs,
+                    repair_responses=args.repair_responses,
                 )
                 append_jsonl(results_path, rec)
                 done[case] = rec

@@ -296,8 +296,8 @@ def _neighbour_passes(
 ) -> int:
     """Rounds of neighbour starts (the module docstring of :mod:`f1_marl.sweep.spec`):
     each failed case of ``ran`` whose case has ``neighbour_starts`` runs again from the
-    first verified neighbour it has not tried, until a round solves none. Returns the
-    number of cases solved this way."""
+    first verified neighbour it has not tried (one per round), until no failed case
+    has a verified neighbour left to try. Returns the number of cases solved this way."""
     by_name = {c.name: c for c in spec.cases}
     tried: set[tuple[str, str]] = set()
     solved = 0

@@ -43,9 +43,10 @@ given the case's own vehicle parameters, answered by ``start_sweeps`` sweeps of 
 responses in the case's scenario, are the KKT start instead of the sweeps from the solo
 laps. Along a sweep parameter the equilibria move continuously where their structure
 (who passes whom where) stays; a start in the right structure is what a hard case
-lacks (Monza, case study 3). Each neighbour is tried once; a case it solves can start
-its own failed neighbours, until a round solves nothing more. The record says which
-neighbour started it (``start_case``).
+lacks (Monza, case study 3). Each (case, neighbour) pair is tried once, one neighbour
+per case and round; a case it solves can start its own failed neighbours in the next
+round, until no failed case has a verified neighbour left to try. The record says
+which neighbour started it (``start_case``).
 """
 
 from __future__ import annotations
