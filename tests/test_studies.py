@@ -230,8 +230,9 @@ def test_stored_case_study_3_overtakes_and_verification():
     """baselines/studies/energy-overtake.json (Monza, N = 250, made by
     scripts/case_studies.py): every stored case verified, the overtakes consistent with
     who finishes ahead, B ahead at the end wherever it spends at least 0.8 MJ more, its
-    last pass then on the straight the cars start on; the cases that did not converge
-    are listed, never stored as results."""
+    last pass then on the straight the cars start on; with 0.2 MJ or less, A passes
+    back on that straight; a case solved from a neighbour names a grid neighbour; the
+    cases that did not converge are listed, never stored as results."""
     data = json.loads((ROOT / "baselines" / "studies" / "energy-overtake.json").read_text())
     cases = data["cases"]
     assert cases and data["start_straight_s"] is not None
@@ -246,5 +247,13 @@ def test_stored_case_study_3_overtakes_and_verification():
         if case["dE_b_target_B_J"] <= -0.8e6:
             assert case["B_finishes_ahead"] and case["last_overtake_s"] is not None
             assert start <= case["last_overtake_s"] <= end, case["case"]
+        elif case["dE_b_target_B_J"] >= -0.2e6:  # B passes, A passes back on the straight
+            assert not case["B_finishes_ahead"] and case["last_overtake_s"] is not None
+            assert case["overtakes"][-1]["by"] == "A", case["case"]
+            assert start <= case["overtakes"][-1]["s"] <= end, case["case"]
+        if case["start_case"] is not None:  # a neighbour start: a neighbour of the grid
+            assert case["start_case"] in {c["case"] for c in cases}
+            assert abs(next(c["dE_b_target_B_J"] for c in cases if c["case"] == case["start_case"])
+                       - case["dE_b_target_B_J"]) == pytest.approx(0.2e6)
     targets = sorted(c["dE_b_target_B_J"] for c in cases)
     assert targets == sorted(set(targets))

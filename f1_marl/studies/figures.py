@@ -132,7 +132,8 @@ def plot_gaps(panels: dict[str, list[tuple[str, np.ndarray, np.ndarray, str]]], 
 
 def plot_overtakes(track, entries: Sequence[dict], path=None):
     """Case study 3's figure: ``entries`` with ``dE_b_target_B_J`` [J],
-    ``last_overtake_s`` [m] (None: no overtake) and ``y_B_m`` (B's offset there [m])."""
+    ``last_overtake_s`` [m] (None: no overtake), ``y_B_m`` (B's offset there [m]) and
+    ``B_finishes_ahead`` (whether that pass is final)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,23 +144,34 @@ def plot_overtakes(track, entries: Sequence[dict], path=None):
     s_line = np.linspace(0.0, track.length, 1500)
     _draw_edges(ax_map, track, s_line)
     done = [e for e in entries if e.get("last_overtake_s") is not None]
-    for e in done:
-        x, y = track.position(e["last_overtake_s"], e.get("y_B_m", 0.0))
-        ax_map.plot(x, y, "x", color="#d62728", ms=9, mew=2)
-        ax_map.annotate(f"{e['dE_b_target_B_J'] / 1e6:g} MJ", (float(x), float(y)),
-                        textcoords="offset points", xytext=(6, 6), fontsize=8)
+    # B's last pass is final (red x) or A passes back later (open blue circle)
+    kept = [e for e in done if e.get("B_finishes_ahead", True)]
+    undone = [e for e in done if not e.get("B_finishes_ahead", True)]
+    styles = ((kept, dict(marker="x", color="#d62728", ms=9, mew=2, ls="none"),
+               "B ahead at the end"),
+              (undone, dict(marker="o", mfc="none", color="#1f77b4", ms=8, mew=1.5, ls="none"),
+               "A passes back later"))
+    for group, style, _ in styles:
+        for e in group:
+            x, y = track.position(e["last_overtake_s"], e.get("y_B_m", 0.0))
+            ax_map.plot(x, y, **style)
+            ax_map.annotate(f"{e['dE_b_target_B_J'] / 1e6:g} MJ", (float(x), float(y)),
+                            textcoords="offset points", xytext=(6, 6), fontsize=8)
     x0, y0 = track.position(0.0)
     ax_map.plot(x0, y0, "k|", ms=14, mew=3)
     ax_map.set_aspect("equal", adjustable="datalim")
     ax_map.set_title(f"{track.name}: last overtake of B")
     ax_map.set_xticks([])
     ax_map.set_yticks([])
-    ax_s.plot([e["dE_b_target_B_J"] / 1e6 for e in done],
-              [e["last_overtake_s"] for e in done], "x", color="#d62728", ms=9, mew=2)
+    for group, style, label in styles:
+        if group:
+            ax_s.plot([e["dE_b_target_B_J"] / 1e6 for e in group],
+                      [e["last_overtake_s"] for e in group], label=label, **style)
     never = [e for e in entries if e.get("last_overtake_s") is None]
     if never:
-        ax_s.plot([e["dE_b_target_B_J"] / 1e6 for e in never], [0.0] * len(never), "o",
+        ax_s.plot([e["dE_b_target_B_J"] / 1e6 for e in never], [0.0] * len(never), "s",
                   mfc="none", color="0.4", label="no overtake")
+    if entries:
         ax_s.legend(loc="best", fontsize=8)
     ax_s.set_xlabel("dE_b_target of B [MJ]")
     ax_s.set_ylabel("s of the last overtake [m]")

@@ -149,6 +149,8 @@ def energy_study(out_dir: str | Path) -> dict[str, Any]:
             "last_overtake_s": None if last is None else last.s,
             "y_B_m": y_b,
             "B_finishes_ahead": bool(t_gap[-1] < 0),
+            "status": record.get("status"),
+            "start_case": record.get("start_case"),  # solved from this neighbour's solution
         })
     cases.sort(key=lambda c: -c["dE_b_target_B_J"])
     straight = None
