@@ -299,6 +299,16 @@ def test_verified_fixed_point_is_the_result_when_the_kkt_solve_from_it_is_not(
     # each car answered the others' final lines to POLISH_TOL_S, not to IPOPT's 1e-9:
     # the pair replays to microseconds (measured 9e-6 s), well inside the env's 1 ms
     assert abs(replay["lap_time_error_s"]) < 1e-4, replay["lap_time_error_s"]
+    assert sol.meta["replay"]["consistent"] is True
+    # a fixed point that does not replay consistently is not taken (Monza, B 1 MJ)
+    monkeypatch.setattr(strategy, "replay_check", lambda solution: {
+        "consistent": False, "max_abs_lap_time_error_s": None, "projections": 22})
+    lines = []
+    again = solve_nash(scenario, options=options, start=nash.cars, solvers=solvers,
+                       progress=lines.append)
+    assert again.status != strategy.FIXED_POINT and again.meta["verified"] is False
+    assert again.meta["attempts"][-1]["replay"]["consistent"] is False
+    assert any("does not replay consistently" in line for line in lines)
 
 
 @pytest.mark.parametrize(

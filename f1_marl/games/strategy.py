@@ -20,7 +20,8 @@ point, Scholtes stages, verification, repair, statistics, and the error on failu
    repair's fixed point is not verified, the fixed point itself (polished by warm
    best responses, then verified) is the result if it passes (status
    ``best_response_fixed_point``): a fixed point of every car's best response is an
-   equilibrium by the verification's own test;
+   equilibrium by the verification's own test; it is taken only when it also replays
+   consistently in the environment (:func:`replay_check`);
 4. the verdict: a converged game whose last verification still finds such a car has
    the status ``not_verified`` and ``meta['verified'] = False`` (IPOPT's status stays in
    ``stats['status']``); it is returned, not raised.
@@ -118,6 +119,25 @@ def fixed_point_solution(
     return solution
 
 
+def replay_check(solution: Solution) -> dict:
+    """Whether ``solution`` replays in the environment as the solver computed it
+    (:func:`f1_marl.evaluation.replay_solution`'s ``consistent``: laps within 1 ms, no
+    projection, off-track or collision step), with the largest lap-time error [s] and
+    the projected steps. A fixed point of best responses is mutually consistent only
+    to the polish's tolerance, not to IPOPT's: where the car behind follows closely
+    through a chicane the open-loop replay amplifies a 1e-5 difference in its wake
+    into a spin (Monza, N = 250, B 1 MJ, 2026-12-18), so the replay is checked."""
+    from f1_marl.evaluation import replay_solution
+
+    replay = replay_solution(solution)
+    error = replay["max_abs_lap_time_error_s"]
+    return {
+        "consistent": bool(replay["consistent"]),
+        "max_abs_lap_time_error_s": None if not np.isfinite(error) else float(error),
+        "projections": int(replay["projections"]),
+    }
+
+
 def solve_kkt_game(
     kind: str,
     label: str,
@@ -185,13 +205,28 @@ def solve_kkt_game(
     fixed: dict[str, CarSolution] | None = None  # the last repair's fixed point (Nash)
 
     def verified_fixed_point(cars: dict[str, CarSolution]) -> Solution | None:
-        """The fixed point ``cars`` as a solution if it passes the verification (the
-        attempt recorded either way), else None."""
+        """The fixed point ``cars`` as a solution if it passes the verification and
+        replays consistently in the environment (the attempt recorded either way),
+        else None."""
         candidate = fixed_point_solution(
             kind, scenario, game, cars, solvers, options, meta, progress
         )
         attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
-        return candidate if judge_verification(candidate, options.exploit_tol) else None
+        if not judge_verification(candidate, options.exploit_tol):
+            return None
+        replay = replay_check(candidate)
+        attempts[-1]["replay"] = candidate.meta["replay"] = replay
+        if not replay["consistent"]:
+            if progress:
+                error = replay["max_abs_lap_time_error_s"]
+                progress(
+                    "the repair's fixed point does not replay consistently in the env "
+                    f"(lap error {'a car did not finish' if error is None else f'{error:.3g} s'}, "
+                    f"{replay['projections']} projected steps): not taken"
+                )
+            candidate.meta["verified"] = False
+            return None
+        return candidate
 
     for attempt in range(repairs + 1):
         weight, schedule = (

@@ -13,10 +13,11 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl.games.strategy import replay_check
 from f1_marl.ocp.solution import Solution
 from f1_marl.studies.overtakes import last_overtake, solution_overtakes
 from f1_marl.studies.situations import find_situations
-from f1_marl.sweep.execute import case_record_ok
+from f1_marl.sweep.execute import NOT_REPLAYABLE, case_record_ok
 from f1_marl.sweep.runner import finished_records
 
 # The paper's numbers (section "Results"): case study 1 at the three situations.
@@ -31,12 +32,22 @@ PAPER_LAST_OVERTAKE_S = {0.0: 5400.0, -2.0e6: 800.0}
 
 def sweep_results(out_dir: str | Path) -> tuple[list[tuple[dict, Solution]], list[dict]]:
     """([(record, solution)] of the usable cases, [record] of the others) of a sweep's
-    output folder, in the order the records were written."""
+    output folder, in the order the records were written. Usable: converged, verified
+    where verification applies and, for a verified game, replayed consistently in the
+    environment (checked here for records written before the sweep checked it; status
+    ``not_replayable``)."""
     out_dir = Path(out_dir)
     good, bad = [], []
     for record in finished_records(out_dir).values():
         if case_record_ok(record) and record.get("solution"):
-            good.append((record, Solution.load(out_dir / record["solution"])))
+            solution = Solution.load(out_dir / record["solution"])
+            if "replay" not in record and record.get("verified") and len(solution.cars) > 1:
+                # a record written before the sweep checked replays: checked here
+                record = {**record, "replay": replay_check(solution)}
+                if not record["replay"]["consistent"]:
+                    bad.append({**record, "status": NOT_REPLAYABLE})
+                    continue
+            good.append((record, solution))
         else:
             bad.append(record)
     return good, bad
@@ -44,7 +55,7 @@ def sweep_results(out_dir: str | Path) -> tuple[list[tuple[dict, Solution]], lis
 
 def _not_converged(bad: list[dict]) -> list[dict]:
     return [{k: r.get(k) for k in ("case", "status", "converged", "verified",
-                                   "exploitability_s", "error")} for r in bad]
+                                   "exploitability_s", "replay", "error")} for r in bad]
 
 
 def _gap_of(solution: Solution, car: str = "B", other: str = "A") -> float:

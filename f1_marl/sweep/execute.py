@@ -24,12 +24,20 @@ from f1_marl.sweep.spec import Case
 
 Progress = Callable[[str], None]
 KKT_GAMES = ("nash", "stackelberg")
+#: status of a verified game result whose replay in the environment does not match it
+NOT_REPLAYABLE = "not_replayable"
 
 
 def case_record_ok(record: dict[str, Any]) -> bool:
-    """True when a case's record is a usable result: converged, and verified where
-    verification applies."""
-    return bool(record.get("converged")) and record.get("verified") is not False
+    """True when a case's record is a usable result: converged, verified where
+    verification applies, and (where checked: a verified game) replayed consistently
+    in the environment."""
+    replay = record.get("replay") or {}
+    return (
+        bool(record.get("converged"))
+        and record.get("verified") is not False
+        and replay.get("consistent") is not False
+    )
 
 
 def _game_options(case: Case):
@@ -80,6 +88,14 @@ def solution_figures(solution, tol: float) -> dict[str, Any]:
     }
     if "exploitability_s" in solution.meta:
         out["exploitability_s"] = solution.meta["exploitability_s"]
+    if verified and solution.converged and len(solution.cars) > 1:
+        # a reference strategy must replay as solved (the one model's test); an
+        # equilibrium solved only to IPOPT's acceptable level may not (Monza, N = 250)
+        from f1_marl.games.strategy import replay_check
+
+        out["replay"] = replay_check(solution)
+        if not out["replay"]["consistent"]:
+            out["status"] = NOT_REPLAYABLE
     return out
 
 
