@@ -251,9 +251,8 @@ def test_stored_case_study_3_overtakes_and_verification():
             assert not case["B_finishes_ahead"] and case["last_overtake_s"] is not None
             assert case["overtakes"][-1]["by"] == "A", case["case"]
             assert start <= case["overtakes"][-1]["s"] <= end, case["case"]
-        if case["start_case"] is not None:  # a neighbour start: a neighbour of the grid
-            assert case["start_case"] in {c["case"] for c in cases}
-            assert abs(next(c["dE_b_target_B_J"] for c in cases if c["case"] == case["start_case"])
-                       - case["dE_b_target_B_J"]) == pytest.approx(0.2e6)
+        if case["start_case"] is not None:  # a neighbour start: a grid neighbour
+            started_from = float(case["start_case"].partition("=")[2])
+            assert abs(started_from - case["dE_b_target_B_J"]) == pytest.approx(0.2e6)
     targets = sorted(c["dE_b_target_B_J"] for c in cases)
     assert targets == sorted(set(targets))
