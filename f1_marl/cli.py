@@ -277,9 +277,8 @@ def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
     if args.eps:
         game_opts = replace(game_opts, eps_schedule=tuple(args.eps))
     if args.game == "ibr":
-        from f1_marl.games.verify import judge_verification, verify_equilibrium
-
         from f1_marl.games.response import ResponseSolvers
+        from f1_marl.games.verify import judge_verification, verify_equilibrium
 
         solvers = ResponseSolvers(scenario, car_opts, say, game_opts.jobs)
         solution = solve_game("ibr", scenario, solvers=solvers, progress=say)

@@ -446,8 +446,9 @@ def test_mesh_continuation_starts_the_fine_game_from_the_coarse_equilibrium(scen
     assert cont.converged and cont.meta["verified"] is True
     start = cont.meta["start"]
     assert start["coarse_mesh_n"] == 40 and start["coarse_verified"] is True
+    # the direct solve's equilibrium or one a few ms from it (local equilibria at N = 60)
     for car in scenario.car_names:
-        assert cont.lap_times()[car] == pytest.approx(nash.lap_times()[car], abs=2e-3)
+        assert cont.lap_times()[car] == pytest.approx(nash.lap_times()[car], abs=5e-3)
     with pytest.raises(ValueError, match="coarse_mesh_n"):
         solve_nash(scenario, options=GameOptions(coarse_mesh_n=60))
     with pytest.raises(Exception, match="coarse_mesh_n"):

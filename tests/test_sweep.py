@@ -336,7 +336,9 @@ A.dE_b_target = -1.0e5
         "x_gap=0.1_B.dE_b_target=0", "x_gap=0.3_B.dE_b_target=0", "x_gap=0.2_B.dE_b_target=-100000"
     )
     corner = "y_gap=0.1_B.dE_b_target=-100000"
-    assert spec.neighbours[corner] == ("y_gap=0.2_B.dE_b_target=-100000", "y_gap=0.1_B.dE_b_target=0")
+    assert spec.neighbours[corner] == (
+        "y_gap=0.2_B.dE_b_target=-100000", "y_gap=0.1_B.dE_b_target=0"
+    )
     # neighbours never cross [[case]] entries, and the relation is symmetric
     for name, near in spec.neighbours.items():
         assert all(n[0] == name[0] and name in spec.neighbours[n] for n in near)
@@ -446,9 +448,9 @@ B.dE_b_target = [0.0, -2.0e5]
     assert (again["done"], again["skipped"], again["solved_from_neighbours"]) == (0, 2, 0)
     # the Ray task form: the neighbour's file travels with the task, and only the
     # case's own file comes back
-    from f1_marl.distributed.sweep import solve_case_files
-
     import dataclasses
+
+    from f1_marl.distributed.sweep import solve_case_files
 
     started = dataclasses.replace(spec.cases[1], start_from=records[first]["solution"],
                                   start_case=first)

@@ -72,7 +72,6 @@ def coarse_start(
     (``solvers``, warm starts from the moved laps). Raises :class:`SolverError` when
     the coarse game is not a verified equilibrium (a start from it would carry its
     flaw). Returns the cars and a record (the coarse result, the sweeps)."""
-    from f1_marl.games.ibr import iterated_best_response
     from f1_marl.games.registry import solve_game
 
     t0 = time.perf_counter()
@@ -110,18 +109,10 @@ def coarse_start(
             None,
             solution,
         )
+    from f1_marl.games.strategy import start_from_laps
+
     s_fine = scenario.mesh().s
-    cars = {
-        name: replace(resampled(car, solution.s, s_fine), params=scenario.car(name).params)
-        for name, car in solution.cars.items()
-    }
-    ibr = iterated_best_response(
-        scenario,
-        start=cars,
-        max_sweeps=options.start_sweeps,
-        solvers=solvers,
-        starts=("primal", *options.start_later),
-        restarts=0,
-    )
-    record.update(ibr_status=ibr.status, history=ibr.meta["history"])
-    return ibr.cars, record
+    moved = {name: resampled(car, solution.s, s_fine) for name, car in solution.cars.items()}
+    cars, sweeps = start_from_laps(scenario, moved, options, solvers)
+    record.update(sweeps)
+    return cars, record

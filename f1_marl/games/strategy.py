@@ -61,6 +61,34 @@ def ibr_start(
     return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"]}
 
 
+def start_from_laps(
+    scenario: Scenario,
+    cars: dict[str, CarSolution],
+    options: GameOptions,
+    solvers: ResponseSolvers,
+) -> tuple[dict[str, CarSolution], dict]:
+    """A KKT start from given laps (another case's or another mesh's equilibrium):
+    ``cars`` with ``scenario``'s vehicle parameters, answered by ``options.start_sweeps``
+    sweeps of best responses in ``scenario`` (warm starts from those laps: their
+    multipliers where they fit, else their primal values). Returns the cars and a
+    record of the sweeps."""
+    from dataclasses import replace
+
+    missing = sorted(set(scenario.car_names) - set(cars))
+    if missing:
+        raise ValueError(f"start laps: no lap of car(s) {missing}")
+    laps = {n: replace(cars[n], params=scenario.car(n).params) for n in scenario.car_names}
+    ibr = iterated_best_response(
+        scenario,
+        start=laps,
+        max_sweeps=options.start_sweeps,
+        solvers=solvers,
+        starts=("multipliers", "primal"),
+        restarts=0,
+    )
+    return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"]}
+
+
 #: status of a Nash solution taken from a repair's fixed point of best responses
 FIXED_POINT = "best_response_fixed_point"
 #: local IBR sweeps (warm starts) that polish a repair's fixed point, and their tolerance

@@ -103,31 +103,20 @@ def neighbour_start(
     case: Case, scenario: Scenario, out_dir: Path, options, solvers, progress: Progress | None
 ) -> tuple[dict, dict]:
     """The KKT start of ``case`` from its verified neighbour's solution
-    (``case.start_from``, relative to ``out_dir``): the neighbour's laps with the case's
-    own vehicle parameters, then ``options.start_sweeps`` sweeps of best responses in
-    ``scenario`` (warm starts from those laps). Returns the cars and a record."""
-    from f1_marl.games.ibr import iterated_best_response
+    (``case.start_from``, relative to ``out_dir``), by
+    :func:`f1_marl.games.strategy.start_from_laps`. Returns the cars and a record."""
+    from f1_marl.games.strategy import start_from_laps
     from f1_marl.ocp.solution import Solution
 
     path = out_dir / case.start_from
     neighbour = Solution.load(path)
-    missing = sorted(set(scenario.car_names) - set(neighbour.cars))
-    if missing:
-        raise ValueError(f"{path}: the neighbour's solution has no car {missing}")
-    cars = {n: replace(neighbour.cars[n], params=scenario.car(n).params)
-            for n in scenario.car_names}
     if progress:
         progress(f"start from the neighbour {case.start_case} ({path.name})")
-    ibr = iterated_best_response(
-        scenario,
-        start=cars,
-        max_sweeps=options.start_sweeps,
-        solvers=solvers,
-        starts=("multipliers", "primal"),
-        restarts=0,
-    )
-    return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"],
-                      "neighbour": case.start_case}
+    try:
+        cars, record = start_from_laps(scenario, neighbour.cars, options, solvers)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return cars, {**record, "neighbour": case.start_case}
 
 
 def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: Progress | None,

@@ -322,8 +322,9 @@ def _neighbour_passes(
         if not retry:
             return solved
         if progress:
+            pairs = ", ".join(f"{c.name} <- {c.start_case}" for c in retry)
             progress(f"neighbour starts: {len(retry)} failed case(s) run again from a "
-                     "verified neighbour: " + ", ".join(f"{c.name} <- {c.start_case}" for c in retry))
+                     f"verified neighbour: {pairs}")
         bar = _Progress(len(spec.cases), len(retry), min(jobs, len(retry)), progress)
         run(retry, bar)
         solved += bar.done
