@@ -252,7 +252,6 @@ def solve_kkt_game(
                     f"(lap error {'a car did not finish' if error is None else f'{error:.3g} s'}, "
                     f"{replay['projections']} projected steps): not taken"
                 )
-            candidate.meta["verified"] = False
             return None
         return candidate
 

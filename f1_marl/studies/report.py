@@ -13,11 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from f1_marl.games.strategy import replay_check
 from f1_marl.ocp.solution import Solution
 from f1_marl.studies.overtakes import last_overtake, solution_overtakes
 from f1_marl.studies.situations import find_situations
-from f1_marl.sweep.execute import NOT_REPLAYABLE, case_record_ok
+from f1_marl.sweep.execute import case_record_ok, replay_figures
 from f1_marl.sweep.runner import finished_records
 
 # The paper's numbers (section "Results"): case study 1 at the three situations.
@@ -41,11 +40,10 @@ def sweep_results(out_dir: str | Path) -> tuple[list[tuple[dict, Solution]], lis
     for record in finished_records(out_dir).values():
         if case_record_ok(record) and record.get("solution"):
             solution = Solution.load(out_dir / record["solution"])
-            if "replay" not in record and record.get("verified") and len(solution.cars) > 1:
-                # a record written before the sweep checked replays: checked here
-                record = {**record, "replay": replay_check(solution)}
-                if not record["replay"]["consistent"]:
-                    bad.append({**record, "status": NOT_REPLAYABLE})
+            if "replay" not in record:  # written before the sweep checked replays
+                record = {**record, **replay_figures(solution, record.get("verified"))}
+                if not case_record_ok(record):
+                    bad.append(record)
                     continue
             good.append((record, solution))
         else:

@@ -88,15 +88,23 @@ def solution_figures(solution, tol: float) -> dict[str, Any]:
     }
     if "exploitability_s" in solution.meta:
         out["exploitability_s"] = solution.meta["exploitability_s"]
-    if verified and solution.converged and len(solution.cars) > 1:
-        # a reference strategy must replay as solved (the one model's test); an
-        # equilibrium solved only to IPOPT's acceptable level may not (Monza, N = 250)
-        from f1_marl.games.strategy import replay_check
-
-        out["replay"] = replay_check(solution)
-        if not out["replay"]["consistent"]:
-            out["status"] = NOT_REPLAYABLE
+    out.update(replay_figures(solution, verified))
     return out
+
+
+def replay_figures(solution, verified: bool | None) -> dict[str, Any]:
+    """For a verified game: ``replay`` (:func:`f1_marl.games.strategy.replay_check`) and,
+    when the replay does not reproduce the solution, ``status`` ``not_replayable``;
+    nothing for other solutions. A reference strategy must replay as solved (the one
+    model's test); an equilibrium solved only to IPOPT's acceptable level may not
+    (Monza, N = 250)."""
+    if not (verified and solution.converged and len(solution.cars) > 1):
+        return {}
+    from f1_marl.games.strategy import replay_check
+
+    replay = replay_check(solution)
+    return {"replay": replay} if replay["consistent"] else {
+        "replay": replay, "status": NOT_REPLAYABLE}
 
 
 def neighbour_start(
