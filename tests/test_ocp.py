@@ -184,6 +184,36 @@ def test_best_response_slipstream_and_collision():
     np.testing.assert_array_equal(br.cars["A"].states, alone["A"].cars["A"].states)
 
 
+def test_cars_of_one_build_share_the_compiled_nlp(scenario):
+    """B's solver built from A's (identical cars; B with another battery target) solves
+    exactly what its own build solves, warm-start variant included, and carries B's
+    parameters; a car of another build is refused."""
+    from f1_marl.ocp.car_solver import build_key
+
+    sc = scenario.with_car("B", t_init=0.4, dE_b_target=-1.0e5)
+    solver_a = CarSolver(sc, "A", ["B"])
+    shared = CarSolver(sc, "B", ["A"], compiled_from=solver_a)
+    own = CarSolver(sc, "B", ["A"])
+    assert shared.nlp is solver_a.nlp and own.nlp is not solver_a.nlp
+    assert shared.build_s < own.build_s
+    alone = solve_single(sc, "A").cars["A"]
+    others = {"A": (alone.state("t"), alone.state("y"))}
+    results = []
+    for solver in (shared, own):
+        sol, res = solver.solve(others=others, start=solver.start_from(alone, False))
+        warm, warm_res = solver.solve(others=others, start=solver.start_from(sol))
+        assert res.success and warm_res.success
+        results.append((sol, warm))
+    for a, b in zip(results[0], results[1], strict=True):
+        np.testing.assert_array_equal(a.states, b.states)
+        assert a.params.dE_b_target == -1.0e5 and a.name == "B"
+    assert len(shared._variants) == 2 and shared._variants is solver_a._variants
+    heavier = sc.with_car("B", m=900.0)
+    assert build_key(heavier, "B", 1, solver_a.options) != solver_a.key
+    with pytest.raises(ValueError, match="another NLP"):
+        CarSolver(heavier, "B", ["A"], compiled_from=solver_a)
+
+
 def test_fixed_trajectories_must_be_finite(scenario):
     n = scenario.mesh().n
     t, y = np.linspace(0.0, 40.0, n), np.zeros(n)

@@ -267,23 +267,31 @@ def test_parallel_sweep_over_two_processes(tmp_path):
     assert sorted(r["case"] for r in records) == sorted(c.name for c in spec.cases)
 
 
-def test_structure_cache_shares_builds_across_start_times_only():
+def test_structure_cache_shares_builds_across_starts_and_energy_targets_only():
     sc = load_scenario("default", mesh_n=12)
     moved = sc.with_car("B", t_init=-0.5)
-    other_energy = sc.with_car("B", dE_b_target=-1.0e5)
+    other_energy = sc.with_car("B", dE_b_target=-1.0e5, E_b0=1.9e6)
+    heavier = sc.with_car("B", m=900.0)
     assert structure_key(sc, (), "o") == structure_key(moved, (), "o")
-    assert structure_key(sc, (), "o") != structure_key(other_energy, (), "o")
+    assert structure_key(sc, (), "o") == structure_key(other_energy, (), "o")
+    assert structure_key(sc, (), "o") != structure_key(heavier, (), "o")
     assert structure_key(sc, (), "o") != structure_key(sc, ("A",), "o")
     from f1_marl.games.game import GameNLP
 
     cache = SolverCache()
     first = cache.game_nlp(sc, (), None)
-    bound = cache.game_nlp(moved, (), None)
-    assert (cache.hits, cache.misses) == (1, 1) and cache.saved_build_s > 0
-    assert bound.nlp is first.nlp and first.scenario is sc  # the cached one is untouched
-    fresh = GameNLP(moved, leaders=())
-    assert np.array_equal(bound.param_vector(1e-6), fresh.param_vector(1e-6))
-    assert not np.array_equal(first.param_vector(1e-6), fresh.param_vector(1e-6))
+    for changed in (moved, other_energy):
+        bound = cache.game_nlp(changed, (), None)
+        assert bound.nlp is first.nlp and first.scenario is sc  # the cached one is untouched
+        fresh = GameNLP(changed, leaders=())
+        assert np.array_equal(bound.param_vector(1e-6), fresh.param_vector(1e-6))
+        assert not np.array_equal(first.param_vector(1e-6), fresh.param_vector(1e-6))
+        # the solutions carry the case's vehicle parameters, not the first build's
+        assert bound.problems["B"].params == changed.car("B").params
+        assert first.problems["B"].params == sc.car("B").params
+    assert (cache.hits, cache.misses) == (2, 1) and cache.saved_build_s > 0
+    cache.game_nlp(heavier, (), None)
+    assert cache.misses == 2
 
 
 def test_cli_sweep_json_line_and_bad_jobs(tmp_path):
@@ -309,6 +317,30 @@ def test_cached_build_gives_the_fresh_solution_bit_for_bit():
     assert cache.hits == 1
     again = solve_game("nash", later, options=options, game=game, raise_on_failure=False)
     assert fresh.converged and again.converged
+    for car in ("A", "B"):
+        assert np.array_equal(fresh.car(car).states, again.car(car).states)
+
+
+def test_energy_cases_share_one_build_and_match_fresh_solves():
+    """Two cases that differ in B's energy target: the second reuses the first's game
+    NLP and car solvers and finds what a fresh build finds, bit for bit, with B's own
+    target in its solution."""
+    from f1_marl.games.options import GameOptions
+    from f1_marl.games.registry import solve_game
+
+    sc = load_scenario("default", mesh_n=40).with_car("B", t_init=0.3)
+    spend = sc.with_car("B", dE_b_target=-2.0e5)
+    options = GameOptions(verify=False, start_sweeps=1)
+    fresh = solve_game("nash", spend, options=options, raise_on_failure=False)
+    cache = SolverCache()
+    for case in (sc, spend):
+        solvers = cache.response_solvers(case, options.car_solver, None, 1)
+        game = cache.game_nlp(case, (), options.game_solver)
+        again = solve_game("nash", case, options=options, game=game, solvers=solvers,
+                           raise_on_failure=False)
+    assert cache.hits == 1 and len(cache.cars) == 2  # one solo and one response build
+    assert fresh.converged and again.converged
+    assert again.car("B").params.dE_b_target == -2.0e5
     for car in ("A", "B"):
         assert np.array_equal(fresh.car(car).states, again.car(car).states)
 

@@ -203,7 +203,7 @@ class GameNLP:
             spec = self.scenario.car(n)
             parts.append(
                 self.problems[n].param_values(
-                    spec.t_init, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
+                    spec.t_init, spec.params, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
                 )
             )
         return np.concatenate(parts + [[eps, leader_bound, weight]])

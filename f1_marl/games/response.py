@@ -30,7 +30,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from f1_marl.ocp.car_solver import CarSolver, StartPoint
+from f1_marl.ocp.car_solver import CarSolver, StartPoint, build_key
 from f1_marl.ocp.solution import STATE_NAMES, CarSolution
 from f1_marl.ocp.solver import NlpResult, SolverError, SolverOptions
 from f1_marl.scenario import Scenario
@@ -74,6 +74,10 @@ class ResponseSolvers:
     jobs: int = 1  # processes for the starts of one response (f1_marl.games.parallel)
     #: starts tried when none of a response's own starts converged (see ``follow``)
     fallback_starts: Sequence[str] = ("follow:+2.5", "follow:-2.5")
+    #: compiled solvers by :func:`~f1_marl.ocp.car_solver.build_key`: a car whose NLP is
+    #: another's (identical cars; cars that differ only in battery or energy target)
+    #: shares its build; a sweep worker passes one dict to all its cases
+    compiled: dict[str, CarSolver] = field(default_factory=dict)
     _response: dict[str, CarSolver] = field(default_factory=dict)
     _solo_solver: dict[str, CarSolver] = field(default_factory=dict)
     _solo: dict[str, CarSolution] = field(default_factory=dict)
@@ -97,14 +101,23 @@ class ResponseSolvers:
         """The best-response solver of ``car`` (every other car fixed)."""
         if car not in self._response:
             others = [c for c in self.scenario.car_names if c != car]
-            self._response[car] = CarSolver(self.scenario, car, others, self.options)
+            self._response[car] = self._build(car, others)
         return self._response[car]
+
+    def _build(self, car: str, others: Sequence[str]) -> CarSolver:
+        """A solver of ``car`` against ``others``, sharing the compiled NLP of one of the
+        same build key if there is one."""
+        key = build_key(self.scenario, car, len(others), self.options)
+        solver = CarSolver(self.scenario, car, others, self.options,
+                           compiled_from=self.compiled.get(key))
+        self.compiled.setdefault(key, solver)
+        return solver
 
     def solo(self, car: str) -> CarSolution:
         """The solo lap of ``car`` (raises SolverError if it does not converge)."""
         if car not in self._solo:
             if car not in self._solo_solver:
-                self._solo_solver[car] = CarSolver(self.scenario, car, (), self.options)
+                self._solo_solver[car] = self._build(car, ())
             sol, res = self._solo_solver[car].solve()
             self.say(f"solo lap {car}: {sol.lap_time:.4f} s ({res.iterations} it, {res.status})")
             if not res.success:

@@ -3,6 +3,7 @@ to other cars whose node times and lateral offsets are given (NLP parameters).""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -13,6 +14,7 @@ from f1_marl.ocp.guess import quasi_steady_guess
 from f1_marl.ocp.solution import CarSolution
 from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
 from f1_marl.ocp.transcription import (
+    VEHICLE_PARAM_FIELDS,
     AgentProblem,
     build_agent_problem,
     car_variables,
@@ -33,8 +35,41 @@ class StartPoint:
     lam_g: np.ndarray | None = None
 
 
+def build_key(
+    scenario: Scenario, car: str, n_others: int, options: SolverOptions
+) -> str:
+    """What the compiled NLP of ``car``'s problem (with ``n_others`` other cars as
+    parameters) depends on, hashed: the scenario without its cars, the car's vehicle
+    parameters but those that are parameter values
+    (:data:`~f1_marl.ocp.transcription.VEHICLE_PARAM_FIELDS`) and the preset's name, the
+    number of other cars and the IPOPT options. Two solvers with the same key solve the
+    same NLP (a car's start, battery and energy target are parameter values)."""
+    import dataclasses
+    import hashlib
+    import json
+
+    from f1_marl.scenario import scenario_to_dict
+
+    data = scenario_to_dict(scenario)
+    for key in ("name", "description", "source", "cars"):
+        data.pop(key, None)
+    params = dataclasses.asdict(scenario.car(car).params)
+    for key in (*VEHICLE_PARAM_FIELDS, "name"):
+        params.pop(key, None)
+    text = json.dumps(
+        {"scenario": data, "params": params, "others": n_others, "options": repr(options)},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 class CarSolver:
-    """The NLP of car ``car`` of ``scenario``, with the cars ``others`` as parameters."""
+    """The NLP of car ``car`` of ``scenario``, with the cars ``others`` as parameters.
+
+    ``compiled_from``: a solver of the same :func:`build_key` (another car, or another
+    case of a sweep) whose compiled NLPs this one shares instead of building its own:
+    its problem is this car's own (names, vehicle parameters), the NLP the same."""
 
     def __init__(
         self,
@@ -42,7 +77,10 @@ class CarSolver:
         car: str,
         others: Sequence[str] = (),
         options: SolverOptions | None = None,
+        *,
+        compiled_from: CarSolver | None = None,
     ) -> None:
+        t0 = time.perf_counter()
         spec = scenario.car(car)
         self.scenario = scenario
         self.car = car
@@ -60,6 +98,17 @@ class CarSolver:
         )
         pr = self.problem
         self.n_h = int(pr.h.shape[0])
+        self.key = build_key(scenario, car, len(self.others), self.options)
+        if compiled_from is not None:
+            if compiled_from.key != self.key:
+                raise ValueError(
+                    f"car {car!r}: the solver of {compiled_from.car!r} solves another NLP "
+                    "(mesh, vehicle, other cars or options differ); it cannot be shared"
+                )
+            self.nlp = compiled_from.nlp
+            self._variants = compiled_from._variants  # one dict: a variant built once
+            self._build_s = time.perf_counter() - t0
+            return
         self.nlp: CompiledNlp = compile_nlp(
             pr.w,
             ca.vertcat(pr.p, pr.q),
@@ -73,18 +122,20 @@ class CarSolver:
             name=f"car_{car}",
         )
         self._variants: dict[str, CompiledNlp] = {repr(self.options): self.nlp}
+        self._build_s = time.perf_counter() - t0
 
     @property
     def build_s(self) -> float:
-        """Time spent building the problem and IPOPT's derivatives [s]."""
-        return self.nlp.build_s
+        """Time this solver spent building its problem and IPOPT's derivatives (its
+        problem only, when it shares another's compiled NLP) [s]."""
+        return self._build_s
 
     def param_vector(self, others: OtherTrajectories | None = None) -> np.ndarray:
         """NLP parameters: this car's (t_init, E_b0, dE_b_target[, v0, y0, phi0]) then the
         other cars' t and y at the nodes."""
         spec = self.scenario.car(self.car)
         own = self.problem.param_values(
-            spec.t_init, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
+            spec.t_init, spec.params, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
         )
         parts = [own]
         for name in self.others:
@@ -144,7 +195,7 @@ class CarSolver:
 
     def _compiled(self, options: SolverOptions) -> CompiledNlp:
         """The NLP compiled with ``options`` (IPOPT options are fixed at build time, so
-        each distinct set is built once and kept)."""
+        each distinct set is built once and kept, with the first build's derivatives)."""
         key = repr(options)
         if key not in self._variants:
             pr = self.problem
@@ -159,6 +210,7 @@ class CarSolver:
                 self.nlp.ubg,
                 options,
                 name=f"car_{self.car}",
+                derivatives_of=self.nlp,
             )
         return self._variants[key]
 

@@ -58,6 +58,9 @@ FORCE_SCALE = 1e4  # N, force constraints
 ENERGY_SCALE = 1e6  # J, energy constraints
 #: Parameters of one car's problem, in this order (a fixed start appends v0, y0, phi0).
 PARAM_NAMES = ("t_init", "E_b0", "dE_b_target")
+#: The vehicle fields that enter a car's problem only as parameter values: problems of
+#: cars that differ in these alone are the same NLP (one build serves them all).
+VEHICLE_PARAM_FIELDS = ("E_b0", "dE_b_target")
 FIXED_START_PARAMS = ("v0", "y0", "phi0")
 
 _ROW = {key: i for i, key in enumerate(STATE_NAMES)}  # row of each state in X
@@ -140,13 +143,21 @@ class AgentProblem:
         """This car's lateral offset at the N nodes [m] (expression of w, p)."""
         return self.X[_ROW["y"], :].T
 
-    def param_values(self, t_init: float | None = None, **fixed_start: float) -> np.ndarray:
-        """Numeric parameter vector: t_init [s] (default 0), E_b0 and dE_b_target [J] from
-        the vehicle parameters; v0, y0, phi0 for a fixed start."""
+    def param_values(
+        self,
+        t_init: float | None = None,
+        params: VehicleParams | None = None,
+        **fixed_start: float,
+    ) -> np.ndarray:
+        """Numeric parameter vector: t_init [s] (default 0), E_b0 and dE_b_target [J] of
+        ``params`` (default: the vehicle parameters the problem was built with; another
+        car's, of the same build otherwise, when one build serves several cars, see
+        :data:`VEHICLE_PARAM_FIELDS`); v0, y0, phi0 for a fixed start."""
+        params = self.params if params is None else params
         values = [
             0.0 if t_init is None else float(t_init),
-            self.params.E_b0,
-            self.params.dE_b_target,
+            params.E_b0,
+            params.dE_b_target,
         ]
         if self.start == "fixed":
             values += [float(fixed_start.get(k, 0.0)) for k in FIXED_START_PARAMS]

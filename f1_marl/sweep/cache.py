@@ -7,9 +7,12 @@ A car's start (``t_init``, and ``v_init``, ``y_init``, ``phi_init`` of a fixed s
 an NLP parameter that :class:`~f1_marl.games.game.GameNLP` reads from its ``scenario``
 at every solve, so cases that differ only in their start times (the gaps of case
 study 2) share one build: the cached NLP is handed out as a shallow copy bound to the
-case's scenario. The battery targets ``E_b0`` and ``dE_b_target`` are NLP parameters
-too, but their values are taken from the vehicle parameters the NLP was built with, so
-they are part of the key (an energy sweep rebuilds per case).
+case's scenario. The battery's start and target (``E_b0``, ``dE_b_target``) are NLP
+parameters too, read from the case's cars at every solve, so the cases of an energy
+sweep share one build as well (its problems rebound to the case's vehicle parameters,
+which the solutions carry). The single-car solvers of the best responses are shared
+the same way (:attr:`SolverCache.cars`, keyed by
+:func:`~f1_marl.ocp.car_solver.build_key`).
 """
 
 from __future__ import annotations
@@ -18,8 +21,9 @@ import copy
 import hashlib
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+from f1_marl.ocp.transcription import VEHICLE_PARAM_FIELDS
 from f1_marl.scenario import Scenario, scenario_to_dict
 
 # Fields of a car read from the scenario at solve time (not baked into the build).
@@ -36,6 +40,8 @@ def structure_key(scenario: Scenario, leaders: Sequence[str], options: object) -
     for car in data["cars"]:
         for key in START_FIELDS:
             car.pop(key, None)
+        for key in VEHICLE_PARAM_FIELDS:
+            car["params"].pop(key, None)
     text = json.dumps({"scenario": data, "leaders": list(leaders), "options": repr(options)},
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -43,10 +49,12 @@ def structure_key(scenario: Scenario, leaders: Sequence[str], options: object) -
 
 @dataclass
 class SolverCache:
-    """Game NLPs built in this process, by :func:`structure_key`; counts hits and the
-    build time [s] that the hits did not spend."""
+    """Game NLPs built in this process, by :func:`structure_key`, and single-car
+    solvers, by :func:`~f1_marl.ocp.car_solver.build_key`; counts the game NLPs' hits
+    and the build time [s] that they did not spend."""
 
     games: dict[str, object] = field(default_factory=dict)
+    cars: dict[str, object] = field(default_factory=dict)
     hits: int = 0
     misses: int = 0
     saved_build_s: float = 0.0
@@ -67,4 +75,14 @@ class SolverCache:
         self.saved_build_s += built.build_s
         bound = copy.copy(built)
         bound.scenario = scenario
+        bound.problems = {
+            n: replace(pr, params=scenario.car(n).params) for n, pr in built.problems.items()
+        }
         return bound
+
+    def response_solvers(self, scenario: Scenario, options: object, progress, jobs: int):
+        """A :class:`~f1_marl.games.response.ResponseSolvers` of ``scenario`` whose car
+        solvers come from (and go into) :attr:`cars`."""
+        from f1_marl.games.response import ResponseSolvers
+
+        return ResponseSolvers(scenario, options, progress, jobs, compiled=self.cars)
