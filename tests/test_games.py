@@ -374,12 +374,9 @@ def test_parallel_starts_give_the_serial_response_bit_for_bit(scenario, solvers)
         GameOptions(jobs=0)
 
 
-def test_pooled_responses_of_every_car_and_deferred_work(scenario, solvers):
+def test_pooled_responses_of_every_car(scenario, solvers):
     """A verification's responses of both cars in one pool of two processes are the
-    car-by-car serial ones, bit for bit; deferred work runs once, in this process,
-    while the workers solve (or when asked, if no parallel response comes)."""
-    import os
-
+    car-by-car serial ones, bit for bit."""
     from f1_marl.games.parallel import fork_available
     from f1_marl.games.response import THOROUGH_STARTS
 
@@ -387,26 +384,42 @@ def test_pooled_responses_of_every_car_and_deferred_work(scenario, solvers):
         pytest.skip("no fork on this platform: the serial loop runs")
     solo = {c: solvers.solo(c) for c in scenario.car_names}
     serial = {c: solvers.respond(c, solo, starts=THOROUGH_STARTS, restarts=1) for c in "AB"}
-    ran = []
-    solvers.defer(lambda: ran.append(os.getpid()))
     pooled = solvers.respond_each(["A", "B"], solo, starts=THOROUGH_STARTS, restarts=1, jobs=2)
-    assert ran == [os.getpid()]  # run by the parent during the pool, exactly once
     for car in "AB":
         assert np.array_equal(serial[car][0].w, pooled[car][0].w)
         assert [a.as_dict() for a in serial[car][2]] == [a.as_dict() for a in pooled[car][2]]
-    solvers.run_deferred()
-    assert ran == [os.getpid()]
-    solvers.defer(lambda: ran.append(0))
-    solvers.respond("A", solo, starts=["multipliers"])  # one start: no pool
-    assert ran == [os.getpid()]
-    solvers.run_deferred()
-    assert ran == [os.getpid(), 0]
 
 
-def test_nash_with_parallel_starts_and_its_build_deferred_is_the_serial_nash(scenario, nash):
-    """GameOptions(jobs=2): the start point's and the verification's responses in two
-    processes, the game NLP built by the parent while they solve; the same equilibrium
-    as the serial solve, bit for bit."""
+def test_run_beside_returns_the_child_result_and_raises_its_error():
+    """run_beside: the task's value from the forked child (which may fork a pool of its
+    own), the work here done meanwhile, and the child's exception raised here."""
+    import multiprocessing
+    import os
+
+    from f1_marl.games.parallel import fork_available, run_beside
+
+    if not fork_available():
+        pytest.skip("no fork on this platform")
+    here = []
+
+    def task():
+        with multiprocessing.get_context("fork").Pool(2) as pool:
+            return os.getpid(), pool.map(abs, [-1, -2, 3])
+
+    pid, values = run_beside(task, lambda: here.append(os.getpid()))
+    assert pid != os.getpid() and values == [1, 2, 3] and here == [os.getpid()]
+
+    def fails():
+        raise ValueError("no start point")
+
+    with pytest.raises(ValueError, match="no start point"):
+        run_beside(fails, lambda: None)
+
+
+def test_nash_with_parallel_starts_and_its_build_beside_is_the_serial_nash(scenario, nash):
+    """GameOptions(jobs=2): the start point's responses in a child process (two pool
+    processes) while this process builds the game NLP, the verification's in two
+    processes; the same equilibrium as the serial solve, bit for bit."""
     from f1_marl.games.parallel import fork_available
 
     if not fork_available():
@@ -416,6 +429,7 @@ def test_nash_with_parallel_starts_and_its_build_deferred_is_the_serial_nash(sce
     for car in scenario.car_names:
         assert np.array_equal(fast.cars[car].w, nash.cars[car].w)
     assert fast.meta["exploitability_s"] == nash.meta["exploitability_s"]
+    assert fast.meta["start"]["history"] == nash.meta["start"]["history"]
 
 
 def test_resampled_trajectory_on_another_mesh(nash):

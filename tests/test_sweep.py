@@ -428,7 +428,8 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5]
     names = [c.name for c in spec.cases]
     fake_ok = lambda case, out: {"case": case.name, "fingerprint": case.fingerprint(),  # noqa: E731
                                  "status": "Solve_Succeeded", "converged": True,
-                                 "verified": True, "solution": f"cases/{case.name}.npz"}
+                                 "verified": True, "solution": f"cases/{case.name}.npz",
+                                 "start_case": case.start_case}
     calls = []
     lines = []
     summary = run_sweep(spec, tmp_path / "out", jobs=1, progress=lines.append,
@@ -444,6 +445,63 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5]
                         executor=_failing_first(spec, calls, never))
     assert calls[4:] == [(names[1], names[0])]
     assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (1, 3, 0)
+
+
+def test_continuation_grows_from_the_seeds_and_reaches_the_rest(tmp_path):
+    """neighbour_starts = "first": the grid's ends from the solo laps, then one step per
+    round from a verified neighbour; a case that no verified neighbour reaches runs
+    from the solo laps, and a case that failed from every verified neighbour stays
+    failed."""
+    from f1_marl.fileio import append_jsonl
+
+    spec = load_sweep(_write(tmp_path, """
+[sweep]
+game = "nash"
+neighbour_starts = "first"
+[grid]
+B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
+"""))
+    names = [c.name for c in spec.cases]
+    assert spec.neighbours_first and spec.seeds() == (names[0], names[4])
+
+    def executor_of(verified, calls):
+        def executor(cases, out_dir, results, bar, verbose):
+            calls.append([(c.name, c.start_case) for c in cases])
+            for case in cases:
+                bar.started(case.name)
+                record = {"case": case.name, "fingerprint": case.fingerprint(),
+                          "status": "Solve_Succeeded", "converged": True,
+                          "verified": verified(case), "start_case": case.start_case,
+                          "solution": f"cases/{case.name}.npz"}
+                append_jsonl(results, record)
+                bar.finished(record)
+        return executor
+
+    calls = []
+    summary = run_sweep(spec, tmp_path / "out", jobs=2, progress=None,
+                        executor=executor_of(lambda case: True, calls))
+    assert calls == [[(names[0], None), (names[4], None)],
+                     [(names[1], names[0]), (names[3], names[4])],
+                     [(names[2], names[1])]]
+    assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (5, 0, 3)
+    # neighbour starts that never verify: the middle case, which no verified neighbour
+    # reaches, runs from the solo laps and is then tried as a neighbour itself
+    calls = []
+    summary = run_sweep(spec, tmp_path / "again", jobs=2, progress=None,
+                        executor=executor_of(lambda case: case.start_from is None, calls))
+    assert calls == [[(names[0], None), (names[4], None)],
+                     [(names[1], names[0]), (names[3], names[4])],
+                     [(names[2], None)],
+                     [(names[1], names[2]), (names[3], names[2])]]
+    assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (3, 2, 0)
+    # a rerun of the finished sweep runs nothing
+    calls = []
+    again = run_sweep(spec, tmp_path / "out", jobs=2, progress=None,
+                      executor=executor_of(lambda case: True, calls))
+    assert (again["done"], again["skipped"]) == (0, 5) and calls in ([], [[]])
+    with pytest.raises(SweepSpecError, match="'neighbour_starts'"):
+        load_sweep(_write(tmp_path, "[sweep]\ngame = 'nash'\nneighbour_starts = 'last'\n",
+                          "c.toml"))
 
 
 def test_a_failed_case_runs_again_from_a_verified_neighbour(tmp_path):

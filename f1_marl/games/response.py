@@ -81,21 +81,28 @@ class ResponseSolvers:
     _response: dict[str, CarSolver] = field(default_factory=dict)
     _solo_solver: dict[str, CarSolver] = field(default_factory=dict)
     _solo: dict[str, CarSolution] = field(default_factory=dict)
-    _deferred: list[Callable[[], None]] = field(default_factory=list, repr=False)
 
-    def defer(self, task: Callable[[], None]) -> None:
-        """Run ``task`` in this process while the workers of the next parallel response
-        solve (this process only waits for them then), or at :meth:`run_deferred`,
-        whichever comes first. For work that the later steps need but the responses do
-        not (a game NLP's build, ``strategy.solve_kkt_game``): it fills the parent's
-        idle time. Started only after the workers are forked, so no thread or half-built
-        state is ever forked."""
-        self._deferred.append(task)
+    def build_all(self) -> None:
+        """Build every car's best-response solver (with its warm-start variant, for the
+        ``multipliers`` starts) and solo solver now: before a fork, so that the forked
+        processes inherit them and none builds its own."""
+        from f1_marl.ocp.car_solver import warm_options
 
-    def run_deferred(self) -> None:
-        """Run the deferred tasks now (in order; each once)."""
-        while self._deferred:
-            self._deferred.pop(0)()
+        for car in self.scenario.car_names:
+            self.solver(car)._compiled(warm_options(self.options))
+            if car not in self._solo_solver:
+                self._solo_solver[car] = self._build(car, ())
+
+    @property
+    def solo_laps(self) -> dict[str, CarSolution]:
+        """The solo laps solved so far, by car (a copy)."""
+        return dict(self._solo)
+
+    def adopt_solo_laps(self, laps: dict[str, CarSolution]) -> None:
+        """Take solo laps solved elsewhere (a forked process's, :func:`~f1_marl.games.
+        parallel.run_beside`) as this scenario's, so they are not solved again."""
+        for car, lap in laps.items():
+            self._solo.setdefault(car, lap)
 
     def solver(self, car: str) -> CarSolver:
         """The best-response solver of ``car`` (every other car fixed)."""

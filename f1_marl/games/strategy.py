@@ -209,21 +209,30 @@ def solve_kkt_game(
         )
 
     if start is None:
-        if not built and solvers.jobs > 1:
-            # built by this process while the start point's parallel responses solve
-            # (Catalunya: most of the 20 s build in the parent's idle time)
-            solvers.defer(build)
-        if options.coarse_mesh_n is not None and leader_bound is None:
-            from f1_marl.games.continuation import coarse_start
 
-            leader = {"leader": leaders[0]} if kind == "stackelberg" else {}
-            start, meta["start"] = coarse_start(
-                kind, scenario, options, solvers, progress, **leader
-            )
+        def start_point() -> tuple[dict[str, CarSolution], dict, dict[str, CarSolution]]:
+            if options.coarse_mesh_n is not None and leader_bound is None:
+                from f1_marl.games.continuation import coarse_start
+
+                leader = {"leader": leaders[0]} if kind == "stackelberg" else {}
+                cars, record = coarse_start(kind, scenario, options, solvers, progress, **leader)
+            else:
+                cars, record = ibr_start(scenario, options, solvers)
+            return cars, record, solvers.solo_laps
+
+        if not built and solvers.jobs > 1:
+            # The start point in a child process (its responses in their own pool) while
+            # this one builds the game NLP: on 2 cores the build fills the pool's idle
+            # time. The child inherits the car solvers, built first; its solo laps come
+            # back with the start.
+            from f1_marl.games.parallel import run_beside
+
+            solvers.build_all()
+            start, meta["start"], solo = run_beside(start_point, build)
+            solvers.adopt_solo_laps(solo)
         else:
-            start, meta["start"] = ibr_start(scenario, options, solvers)
+            start, meta["start"], _ = start_point()
     start_s = time.perf_counter() - t0
-    solvers.run_deferred()
     if not built:
         build()
     game = built[0]

@@ -269,44 +269,59 @@ def run_sweep(
         else:
             _run_parallel(ordered, out_dir, results, bar, bar.jobs, verbose, reuse_builds)
 
-    run(todo, bar)
-    retried = _neighbour_passes(spec, out_dir, {c.name for c in todo}, jobs, progress, run)
-    bar.done += retried
-    bar.failed -= retried
+    first = todo
+    if spec.neighbours_first:  # continuation: the seeds first, the rest from neighbours
+        seeds = set(spec.seeds())
+        first = [c for c in todo if c.name in seeds or not c.neighbour_starts]
+        bar = _Progress(len(spec.cases), len(first), min(jobs, max(1, len(first))), progress)
+        if progress:
+            progress(f"continuation: {len(first)} seed case(s) from the solo laps first, the "
+                     f"other {len(todo) - len(first)} from verified neighbours")
+    run(first, bar)
+    reused = bar.reused_s
+    reused += _neighbour_passes(spec, out_dir, [c.name for c in todo], jobs, progress, run,
+                                spec.neighbours_first)
+    records = finished_records(out_dir)
+    ok = [n for n in (c.name for c in todo) if n in records and case_record_ok(records[n])]
     return {
         "sweep": spec.name,
         "cases": len(spec.cases),
-        "done": bar.done,
-        "failed": bar.failed,
+        "done": len(ok),
+        "failed": len(todo) - len(ok),
         "skipped": skipped,
         "results": str(results),
         "wall_s": time.perf_counter() - t0,
-        "build_reused_s": bar.reused_s,
-        "solved_from_neighbours": retried,
+        "build_reused_s": reused,
+        "solved_from_neighbours": sum(1 for n in ok if records[n].get("start_case")),
     }
 
 
 def _neighbour_passes(
     spec: SweepSpec,
     out_dir: Path,
-    ran: set[str],
+    ran: list[str],
     jobs: int,
     progress: Progress | None,
     run: Callable[[list[Case], _Progress], None],
-) -> int:
+    continuation: bool = False,
+) -> float:
     """Rounds of neighbour starts (the module docstring of :mod:`f1_marl.sweep.spec`):
-    each failed case of ``ran`` whose case has ``neighbour_starts`` runs again from the
-    first verified neighbour it has not tried (one per round), until no failed case
-    has a verified neighbour left to try. Returns the number of cases solved this way."""
+    each failed case of ``ran`` whose case has ``neighbour_starts`` (with
+    ``continuation``, also each one not run yet) runs from the first verified neighbour
+    it has not tried (one per round), until no such case has a verified neighbour left
+    to try; with ``continuation`` the cases of ``ran`` still not run then run from the
+    solo laps, and the rounds go on. Returns the build time the rounds reused [s]."""
     by_name = {c.name: c for c in spec.cases}
     tried: set[tuple[str, str]] = set()
-    solved = 0
+    reused = 0.0
     while True:
         records = finished_records(out_dir)
         retry = []
-        for name in sorted(ran):
+        for name in ran:
             case, record = by_name[name], records.get(name)
-            if not case.neighbour_starts or record is None or case_record_ok(record):
+            if not case.neighbour_starts or (record is not None and case_record_ok(record)):
+                continue
+            if record is None and not continuation:
                 continue
             for near in spec.neighbours.get(name, ()):
                 got = records.get(near)
@@ -319,12 +334,18 @@ def _neighbour_passes(
                     case, start_from=got["solution"], start_case=near
                 ))
                 break
-        if not retry:
-            return solved
-        if progress:
-            pairs = ", ".join(f"{c.name} <- {c.start_case}" for c in retry)
-            progress(f"neighbour starts: {len(retry)} failed case(s) run again from a "
-                     f"verified neighbour: {pairs}")
+        if retry:
+            if progress:
+                pairs = ", ".join(f"{c.name} <- {c.start_case}" for c in retry)
+                progress(f"neighbour starts: {len(retry)} case(s) run from a verified "
+                         f"neighbour: {pairs}")
+        elif continuation and (unreached := [by_name[n] for n in ran if n not in records]):
+            retry = unreached
+            if progress:
+                progress(f"continuation: {len(retry)} case(s) that no verified neighbour "
+                         "reaches run from the solo laps")
+        else:
+            return reused
         bar = _Progress(len(spec.cases), len(retry), min(jobs, len(retry)), progress)
         run(retry, bar)
-        solved += bar.done
+        reused += bar.reused_s

@@ -15,7 +15,7 @@ File format (TOML; energies in J, times in s, like the scenario files)::
     repairs = 2                  # KKT games: repaired re-solves at most (GameOptions)
     repair_responses = 6         # KKT games: best responses per repair at most
     neighbour_starts = false     # KKT games: retry a failed case from a verified
-                                 # neighbour's solution (see below)
+                                 # neighbour's solution; "first": continuation (below)
 
     [base]                       # overrides applied to every case
     track = "Monza"
@@ -47,6 +47,16 @@ lacks (Monza, case study 3). Each (case, neighbour) pair is tried once, one neig
 per case and round; a case it solves can start its own failed neighbours in the next
 round, until no failed case has a verified neighbour left to try. The record says
 which neighbour started it (``start_case``).
+
+``neighbour_starts = "first"`` (continuation in the grid): only the *seed* cases run
+from the solo laps at first, the corners of each grid (for one grid field: its first
+and last value; cases without a grid are all seeds); then each round runs every case
+that has a verified neighbour it has not tried from that neighbour (a case not run
+yet, or one that failed), so the solved region grows from the seeds one grid step per
+round, each case starting from a solved neighbour instead of from the solo laps. A
+case that no verified neighbour reaches runs from the solo laps once the rounds stop
+(and can then start its own neighbours); a case that failed from every verified
+neighbour it has is reported failed (it is not run from the solo laps as well).
 """
 
 from __future__ import annotations
@@ -166,6 +176,29 @@ class SweepSpec:
     description: str = ""
     #: case name -> its neighbours' names (one grid field one step apart), in grid order
     neighbours: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+    #: ``neighbour_starts = "first"``: seeds from the solo laps, the rest from neighbours
+    neighbours_first: bool = False
+
+    def seeds(self) -> tuple[str, ...]:
+        """The cases a continuation sweep (``neighbours_first``) runs from the solo laps
+        first: in each group of cases linked by neighbours, those with the fewest
+        neighbours (a grid's corners; the two ends of a single grid field), in case
+        order; a case without neighbours is its own group."""
+        group: dict[str, int] = {}
+        for case in self.cases:
+            if case.name in group:
+                continue
+            todo, group[case.name] = [case.name], len(group)
+            while todo:
+                for near in self.neighbours.get(todo.pop(), ()):
+                    if near not in group:
+                        group[near] = group[case.name]
+                        todo.append(near)
+        fewest: dict[int, int] = {}
+        for name, g in group.items():
+            fewest[g] = min(fewest.get(g, 1 << 30), len(self.neighbours.get(name, ())))
+        return tuple(c.name for c in self.cases
+                     if len(self.neighbours.get(c.name, ())) == fewest[group[c.name]])
 
     def case(self, name: str) -> Case:
         """The case called ``name``."""
@@ -310,9 +343,12 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
             options[key] = head[key]
     for key, value in options.items():
         _check_value(key, value, cars, source, "[sweep]")
-    for key in ("verify", "neighbour_starts"):
-        if key in head and not isinstance(head[key], bool):
-            raise _fail(source, "[sweep]", f"field {key!r} must be true or false")
+    if "verify" in head and not isinstance(head["verify"], bool):
+        raise _fail(source, "[sweep]", "field 'verify' must be true or false")
+    neighbour_starts = head.get("neighbour_starts", False)
+    if not isinstance(neighbour_starts, bool) and neighbour_starts != "first":
+        raise _fail(source, "[sweep]", "field 'neighbour_starts' must be true, false or "
+                    f"\"first\", got {neighbour_starts!r}")
     tol = head.get("exploit_tol", 1e-3)
     if not _is_number(tol) or tol <= 0:
         raise _fail(source, "[sweep]", f"field 'exploit_tol' must be a number > 0, got {tol!r}")
@@ -392,8 +428,7 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
                     eps_schedule=None if eps is None else tuple(float(e) for e in eps),
                     repairs=head.get("repairs"),
                     repair_responses=head.get("repair_responses"),
-                    neighbour_starts=head.get("neighbour_starts", False)
-                    and game in ("nash", "stackelberg"),
+                    neighbour_starts=bool(neighbour_starts) and game in ("nash", "stackelberg"),
                 )
             )
             at[(entry, index)] = case_name
@@ -420,6 +455,7 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
         cases=tuple(cases),
         description=head.get("description", ""),
         neighbours=_grid_neighbours(at),
+        neighbours_first=neighbour_starts == "first",
     )
 
 
