@@ -463,6 +463,8 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
 """))
     names = [c.name for c in spec.cases]
     assert spec.neighbours_first and spec.seeds() == (names[0], names[4])
+    assert spec.continuation_parents() == {names[1]: names[0], names[3]: names[4],
+                                           names[2]: names[1]}
 
     def executor_of(verified, calls):
         def executor(cases, out_dir, results, bar, verbose):
@@ -485,7 +487,8 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
                      [(names[2], names[1])]]
     assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (5, 0, 3)
     # neighbour starts that never verify: the middle case, which no verified neighbour
-    # reaches, runs from the solo laps and is then tried as a neighbour itself
+    # reaches, runs from the solo laps and is then tried as a neighbour itself; a case
+    # whose parent failed tries its other verified neighbours
     calls = []
     summary = run_sweep(spec, tmp_path / "again", jobs=2, progress=None,
                         executor=executor_of(lambda case: case.start_from is None, calls))
@@ -494,6 +497,18 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
                      [(names[2], None)],
                      [(names[1], names[2]), (names[3], names[2])]]
     assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (3, 2, 0)
+    # a resumed continuation: the seeds finished before, their children run first
+    calls = []
+    records = read_jsonl(tmp_path / "out" / "results.jsonl")
+    (tmp_path / "part").mkdir()
+    from f1_marl.fileio import append_jsonl as add
+    for r in records:
+        if r["case"] in (names[0], names[4]):
+            add(tmp_path / "part" / "results.jsonl", r)
+    part = run_sweep(spec, tmp_path / "part", jobs=1, progress=None,
+                     executor=executor_of(lambda case: True, calls))
+    assert calls == [[(names[1], names[0]), (names[3], names[4])], [(names[2], names[1])]]
+    assert (part["done"], part["skipped"]) == (3, 2)
     # a rerun of the finished sweep runs nothing
     calls = []
     again = run_sweep(spec, tmp_path / "out", jobs=2, progress=None,
@@ -502,6 +517,31 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
     with pytest.raises(SweepSpecError, match="'neighbour_starts'"):
         load_sweep(_write(tmp_path, "[sweep]\ngame = 'nash'\nneighbour_starts = 'last'\n",
                           "c.toml"))
+
+
+def test_continuation_over_two_processes_solves_each_case_from_its_parent(tmp_path):
+    """A real continuation sweep on two worker processes: the two ends from the solo
+    laps, the middle case handed to the first free process once its parent is
+    verified, from the parent's solution."""
+    spec = load_sweep(_write(tmp_path, """
+[sweep]
+game = "nash"
+neighbour_starts = "first"
+[base]
+mesh_n = 40
+gap = 0.5
+[grid]
+B.dE_b_target = [0.0, -1.0e5, -2.0e5]
+"""))
+    names = [c.name for c in spec.cases]
+    lines = []
+    summary = run_sweep(spec, tmp_path / "out", jobs=2, progress=lines.append)
+    records = {r["case"]: r for r in read_jsonl(summary["results"])}
+    assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (3, 0, 1)
+    assert [records[n].get("start_case") for n in names] == [None, names[0], None]
+    order = list(records)
+    assert order.index(names[1]) > order.index(names[0])  # after its parent
+    assert any("continuation" in line for line in lines)
 
 
 def test_a_failed_case_runs_again_from_a_verified_neighbour(tmp_path):

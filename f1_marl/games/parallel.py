@@ -155,7 +155,9 @@ def run_beside(task: Callable[[], T], here: Callable[[], None]) -> T:
     that the next step needs from both, and that a core would otherwise wait through:
     a game's start point (best responses, whose pool idles between the cars and in
     the responses' serial parts) beside the game NLP's build (20 s on Catalunya,
-    single-threaded). Ctrl-C stops both (the child is ended if still running)."""
+    single-threaded). Ctrl-C stops both (the child is ended if still running). What the
+    child writes to stdout or stderr (progress lines) appears as usual; what it changes
+    in memory (a progress callback that collects lines in a list) stays in the child."""
     if not fork_available():
         here()
         return task()

@@ -104,16 +104,26 @@ class _Progress:
         )
 
 
+#: ``follow(record)``: the cases that a finished case's record makes ready (continuation)
+Follow = Callable[[dict[str, Any]], list[Case]]
+
+
 def _run_inline(cases: list[Case], out_dir: Path, results: Path, bar: _Progress,
-                verbose: Progress | None, reuse: bool) -> None:
+                verbose: Progress | None, reuse: bool, follow: Follow | None = None) -> None:
     cache = SolverCache() if reuse else None
+    queue_ = list(cases)
     with InterruptWatch() as watch:
-        for case in cases:
+        while queue_:
+            case = queue_.pop(0)
             bar.started(case.name)
             record = run_case(case, out_dir, cache=cache, progress=verbose)
             watch.raise_if_requested()  # a solve that swallowed Ctrl-C is no result
             append_jsonl(results, record)
             bar.finished(record)
+            if follow is not None:
+                ready = follow(record)
+                queue_ += ready
+                bar.todo += len(ready)
 
 
 def _worker(wid: int, tasks: mp.Queue, events: mp.Queue, out_dir: str, verbose: bool,
@@ -138,9 +148,11 @@ def _worker(wid: int, tasks: mp.Queue, events: mp.Queue, out_dir: str, verbose: 
 
 
 def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progress,
-                  jobs: int, verbose: bool, reuse: bool) -> None:
+                  jobs: int, verbose: bool, reuse: bool, follow: Follow | None = None) -> None:
     """Hand the cases out to ``jobs`` worker processes, one at a time, each worker
-    preferring a case of the structure it built last (so that its cache hits)."""
+    preferring a case of the structure it built last (so that its cache hits). With
+    ``follow``, each finished record may make more cases ready (they join the queue); a
+    worker with nothing to do waits while others run, since their cases may."""
     ctx = mp.get_context("spawn")  # no fork of a process holding CasADi/IPOPT state
     events = ctx.Queue()
     pending = list(cases)
@@ -148,10 +160,14 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
     workers: dict[int, tuple[Any, Any]] = {}  # wid -> (process, its task queue)
     last_key: dict[int, str] = {}
     running: dict[int, str] = {}  # wid -> case name
+    idle: list[int] = []  # workers waiting for a case that a running one may make ready
 
     def dispatch(wid: int) -> None:
         if not pending:
-            workers[wid][1].put(None)
+            if follow is not None and running:
+                idle.append(wid)
+            else:
+                workers[wid][1].put(None)
             return
         same = [c for c in pending if keys[c.name] == last_key.get(wid)]
         if not same:  # a structure no other worker has built, when there is one
@@ -172,7 +188,7 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
         workers[wid] = (proc, tasks)
         dispatch(wid)
 
-    for _ in range(min(jobs, len(cases))):
+    for _ in range(jobs if follow is not None else min(jobs, len(cases))):
         start_worker()
     left = {c.name for c in cases}
     try:
@@ -202,7 +218,15 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
                 left.discard(payload["case"])
                 append_jsonl(results, payload)
                 bar.finished(payload)
+                ready = follow(payload) if follow is not None else []
+                for case in ready:
+                    keys[case.name] = _structure_of(case)
+                    left.add(case.name)
+                pending += ready
+                bar.todo += len(ready)
                 dispatch(wid)
+                while idle and (pending or not running):
+                    dispatch(idle.pop(0))
     finally:
         for proc, _ in workers.values():
             if proc.is_alive():
@@ -260,27 +284,36 @@ def run_sweep(
     t0 = time.perf_counter()
     say = progress if verbose else None
 
-    def run(cases: list[Case], bar: _Progress) -> None:
+    def run(cases: list[Case], bar: _Progress, follow: Follow | None = None) -> None:
         ordered = _structure_order(cases)
-        if executor is not None:
-            executor(ordered, out_dir, results, bar, verbose)
+        if executor is not None:  # another engine: what follows runs in rounds
+            while ordered:
+                executor(ordered, out_dir, results, bar, verbose)
+                if follow is None:
+                    return
+                records = finished_records(out_dir)
+                ordered = [c for case in ordered if case.name in records
+                           for c in follow(records[case.name])]
+                bar.todo += len(ordered)
         elif bar.jobs == 1:
-            _run_inline(ordered, out_dir, results, bar, say, reuse_builds)
+            _run_inline(ordered, out_dir, results, bar, say, reuse_builds, follow)
         else:
-            _run_parallel(ordered, out_dir, results, bar, bar.jobs, verbose, reuse_builds)
+            _run_parallel(ordered, out_dir, results, bar, bar.jobs, verbose, reuse_builds,
+                          follow)
 
-    first = todo
-    if spec.neighbours_first:  # continuation: the seeds first, the rest from neighbours
-        seeds = set(spec.seeds())
-        first = [c for c in todo if c.name in seeds or not c.neighbour_starts]
-        bar = _Progress(len(spec.cases), len(first), min(jobs, max(1, len(first))), progress)
+    tried: set[tuple[str, str]] = set()
+    if spec.neighbours_first:  # continuation: the seeds first, each case after its parent
+        first, follow = _continuation(spec, todo, finished_records(out_dir), tried)
+        bar = _Progress(len(spec.cases), len(first), jobs, progress)
         if progress:
-            progress(f"continuation: {len(first)} seed case(s) from the solo laps first, the "
-                     f"other {len(todo) - len(first)} from verified neighbours")
-    run(first, bar)
+            progress(f"continuation: {len(first)} case(s) to start with (the seeds from the "
+                     "solo laps), the others each from its verified parent")
+        run(first, bar, follow)
+    else:
+        run(todo, bar)
     reused = bar.reused_s
     reused += _neighbour_passes(spec, out_dir, [c.name for c in todo], jobs, progress, run,
-                                spec.neighbours_first)
+                                spec.neighbours_first, tried)
     records = finished_records(out_dir)
     ok = [n for n in (c.name for c in todo) if n in records and case_record_ok(records[n])]
     return {
@@ -304,15 +337,17 @@ def _neighbour_passes(
     progress: Progress | None,
     run: Callable[[list[Case], _Progress], None],
     continuation: bool = False,
+    tried: set[tuple[str, str]] | None = None,
 ) -> float:
     """Rounds of neighbour starts (the module docstring of :mod:`f1_marl.sweep.spec`):
     each failed case of ``ran`` whose case has ``neighbour_starts`` (with
     ``continuation``, also each one not run yet) runs from the first verified neighbour
     it has not tried (one per round), until no such case has a verified neighbour left
     to try; with ``continuation`` the cases of ``ran`` still not run then run from the
-    solo laps, and the rounds go on. Returns the build time the rounds reused [s]."""
+    solo laps, and the rounds go on. ``tried``: the (case, neighbour) pairs run before
+    (the continuation's). Returns the build time the rounds reused [s]."""
     by_name = {c.name: c for c in spec.cases}
-    tried: set[tuple[str, str]] = set()
+    tried = set() if tried is None else tried
     reused = 0.0
     while True:
         records = finished_records(out_dir)
@@ -349,3 +384,38 @@ def _neighbour_passes(
         bar = _Progress(len(spec.cases), len(retry), min(jobs, len(retry)), progress)
         run(retry, bar)
         reused += bar.reused_s
+
+
+def _continuation(
+    spec: SweepSpec,
+    todo: list[Case],
+    records: dict[str, dict[str, Any]],
+    tried: set[tuple[str, str]],
+) -> tuple[list[Case], Follow]:
+    """The first cases of a continuation sweep (the seeds to run, the cases without
+    neighbour starts, and the children of parents verified in an earlier run) and the
+    ``follow`` that makes a case's children ready, from its solution, once it is
+    verified. Each (child, parent) pair run goes into ``tried``."""
+    parents = spec.continuation_parents()
+    children: dict[str, list[str]] = {}
+    for child, parent in parents.items():
+        children.setdefault(parent, []).append(child)
+    waiting = {c.name: c for c in todo if c.neighbour_starts and c.name in parents}
+
+    def follow(record: dict[str, Any]) -> list[Case]:
+        if not case_record_ok(record) or not record.get("solution"):
+            return []
+        ready = []
+        for name in children.get(record["case"], ()):
+            case = waiting.pop(name, None)
+            if case is not None:
+                tried.add((name, record["case"]))
+                ready.append(dataclasses.replace(
+                    case, start_from=record["solution"], start_case=record["case"]))
+        return ready
+
+    first = [c for c in todo if c.name not in waiting]
+    for name, record in records.items():
+        if name not in {c.name for c in todo}:
+            first += follow(record)
+    return first, follow

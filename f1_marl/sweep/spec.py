@@ -50,13 +50,16 @@ which neighbour started it (``start_case``).
 
 ``neighbour_starts = "first"`` (continuation in the grid): only the *seed* cases run
 from the solo laps at first, the corners of each grid (for one grid field: its first
-and last value; cases without a grid are all seeds); then each round runs every case
-that has a verified neighbour it has not tried from that neighbour (a case not run
-yet, or one that failed), so the solved region grows from the seeds one grid step per
-round, each case starting from a solved neighbour instead of from the solo laps. A
-case that no verified neighbour reaches runs from the solo laps once the rounds stop
-(and can then start its own neighbours); a case that failed from every verified
-neighbour it has is reported failed (it is not run from the solo laps as well).
+and last value; cases without a grid are all seeds); every other case runs as soon as
+its *parent* is verified, from the parent's solution: the neighbour one grid step
+nearer its nearest seed (:meth:`SweepSpec.continuation_parents`), so the solved region
+grows from the seeds, each case starting from a solved neighbour instead of from the
+solo laps, and a process takes the next ready case as soon as it is free. Then the
+rounds above run for the cases whose parent failed (from their other verified
+neighbours); a case that no verified neighbour reaches runs from the solo laps once
+the rounds stop (and can then start its own neighbours); a case that failed from
+every verified neighbour it has is reported failed (it is not run from the solo laps
+as well).
 """
 
 from __future__ import annotations
@@ -199,6 +202,25 @@ class SweepSpec:
             fewest[g] = min(fewest.get(g, 1 << 30), len(self.neighbours.get(name, ())))
         return tuple(c.name for c in self.cases
                      if len(self.neighbours.get(c.name, ())) == fewest[group[c.name]])
+
+    def continuation_parents(self) -> dict[str, str]:
+        """Each case of a continuation sweep but the seeds: the neighbour it starts from,
+        one grid step nearer its nearest seed (a breadth-first search from all the
+        seeds at once; at equal distance the first seed in case order wins, then the
+        first neighbour in grid order). A case no seed reaches has none."""
+        seeds = self.seeds()
+        parent: dict[str, str] = {}
+        seen, frontier = set(seeds), list(seeds)
+        while frontier:
+            reached = []
+            for name in frontier:
+                for near in self.neighbours.get(name, ()):
+                    if near not in seen:
+                        seen.add(near)
+                        parent[near] = name
+                        reached.append(near)
+            frontier = reached
+        return parent
 
     def case(self, name: str) -> Case:
         """The case called ``name``."""
