@@ -198,6 +198,8 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
             except queue.Empty:
                 for dead in [w for w, (p, _) in workers.items() if p.exitcode not in (None, 0)]:
                     proc, _ = workers.pop(dead)
+                    if dead in idle:
+                        idle.remove(dead)
                     name = running.pop(dead, None)
                     if name is not None:  # the case that killed its worker is a failed case
                         left.discard(name)
