@@ -519,10 +519,38 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
                           "c.toml"))
 
 
+def test_continuation_gives_a_waiting_process_a_spare_case(tmp_path):
+    """A case whose parent's chain is still solving is spare work for an idle process
+    once another neighbour of it is verified."""
+    from f1_marl.sweep.runner import _Continuation
+
+    spec = load_sweep(_write(tmp_path, """
+[sweep]
+game = "nash"
+neighbour_starts = "first"
+[grid]
+B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
+"""))
+    n = [c.name for c in spec.cases]
+    tried = set()
+    cont = _Continuation(spec, list(spec.cases), {}, tried)
+    assert [c.name for c in cont.first] == [n[0], n[4]] and cont.spare() is None
+    ok = lambda name: {"case": name, "status": "Solve_Succeeded", "converged": True,  # noqa: E731
+                       "verified": True, "solution": f"cases/{name}.npz"}
+    assert [(c.name, c.start_case) for c in cont.follow(ok(n[4]))] == [(n[3], n[4])]
+    assert cont.spare() is None  # n[1] and n[2] have no verified neighbour yet
+    assert cont.follow(ok(n[3])) == []  # n[2]'s parent is n[1]
+    spare = cont.spare()
+    assert (spare.name, spare.start_case, spare.start_from) == (n[2], n[3], f"cases/{n[3]}.npz")
+    assert cont.spare() is None and (n[2], n[3]) in tried
+    assert cont.follow({**ok(n[0]), "verified": False}) == []  # a failed case starts nothing
+
+
 def test_continuation_over_two_processes_solves_each_case_from_its_parent(tmp_path):
     """A real continuation sweep on two worker processes: the two ends from the solo
-    laps, the middle case handed to the first free process once its parent is
-    verified, from the parent's solution."""
+    laps, the middle case handed to the first free process once a neighbour is
+    verified (its parent, or the other end if that one finishes first: a process does
+    not wait when there is a spare case), from that neighbour's solution."""
     spec = load_sweep(_write(tmp_path, """
 [sweep]
 game = "nash"
@@ -538,9 +566,12 @@ B.dE_b_target = [0.0, -1.0e5, -2.0e5]
     summary = run_sweep(spec, tmp_path / "out", jobs=2, progress=lines.append)
     records = {r["case"]: r for r in read_jsonl(summary["results"])}
     assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (3, 0, 1)
-    assert [records[n].get("start_case") for n in names] == [None, names[0], None]
+    assert records[names[0]].get("start_case") is None
+    assert records[names[2]].get("start_case") is None
+    started = records[names[1]]["start_case"]
+    assert started in (names[0], names[2])
     order = list(records)
-    assert order.index(names[1]) > order.index(names[0])  # after its parent
+    assert order.index(names[1]) > order.index(started)  # after the case it starts from
     assert any("continuation" in line for line in lines)
 
 

@@ -104,12 +104,8 @@ class _Progress:
         )
 
 
-#: ``follow(record)``: the cases that a finished case's record makes ready (continuation)
-Follow = Callable[[dict[str, Any]], list[Case]]
-
-
 def _run_inline(cases: list[Case], out_dir: Path, results: Path, bar: _Progress,
-                verbose: Progress | None, reuse: bool, follow: Follow | None = None) -> None:
+                verbose: Progress | None, reuse: bool, cont: _Continuation | None = None) -> None:
     cache = SolverCache() if reuse else None
     queue_ = list(cases)
     with InterruptWatch() as watch:
@@ -120,8 +116,8 @@ def _run_inline(cases: list[Case], out_dir: Path, results: Path, bar: _Progress,
             watch.raise_if_requested()  # a solve that swallowed Ctrl-C is no result
             append_jsonl(results, record)
             bar.finished(record)
-            if follow is not None:
-                ready = follow(record)
+            if cont is not None:
+                ready = cont.follow(record)
                 queue_ += ready
                 bar.todo += len(ready)
 
@@ -148,11 +144,12 @@ def _worker(wid: int, tasks: mp.Queue, events: mp.Queue, out_dir: str, verbose: 
 
 
 def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progress,
-                  jobs: int, verbose: bool, reuse: bool, follow: Follow | None = None) -> None:
+                  jobs: int, verbose: bool, reuse: bool, cont: _Continuation | None = None) -> None:
     """Hand the cases out to ``jobs`` worker processes, one at a time, each worker
-    preferring a case of the structure it built last (so that its cache hits). With
-    ``follow``, each finished record may make more cases ready (they join the queue); a
-    worker with nothing to do waits while others run, since their cases may."""
+    preferring a case of the structure it built last (so that its cache hits). With a
+    continuation ``cont``, each finished record may make more cases ready (they join
+    the queue), and a worker with nothing to do takes a spare case, or waits while
+    others run, since their cases may make some ready."""
     ctx = mp.get_context("spawn")  # no fork of a process holding CasADi/IPOPT state
     events = ctx.Queue()
     pending = list(cases)
@@ -162,9 +159,20 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
     running: dict[int, str] = {}  # wid -> case name
     idle: list[int] = []  # workers waiting for a case that a running one may make ready
 
+    left = {c.name for c in cases}
+
+    def add(ready: list[Case]) -> None:
+        for case in ready:
+            keys[case.name] = _structure_of(case)
+            left.add(case.name)
+        pending.extend(ready)
+        bar.todo += len(ready)
+
     def dispatch(wid: int) -> None:
+        if not pending and cont is not None and (spare := cont.spare()) is not None:
+            add([spare])
         if not pending:
-            if follow is not None and running:
+            if cont is not None and running:
                 idle.append(wid)
             else:
                 workers[wid][1].put(None)
@@ -188,9 +196,8 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
         workers[wid] = (proc, tasks)
         dispatch(wid)
 
-    for _ in range(jobs if follow is not None else min(jobs, len(cases))):
+    for _ in range(jobs if cont is not None else min(jobs, len(cases))):
         start_worker()
-    left = {c.name for c in cases}
     try:
         while left:
             try:
@@ -220,12 +227,7 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
                 left.discard(payload["case"])
                 append_jsonl(results, payload)
                 bar.finished(payload)
-                ready = follow(payload) if follow is not None else []
-                for case in ready:
-                    keys[case.name] = _structure_of(case)
-                    left.add(case.name)
-                pending += ready
-                bar.todo += len(ready)
+                add(cont.follow(payload) if cont is not None else [])
                 dispatch(wid)
                 while idle and (pending or not running):
                     dispatch(idle.pop(0))
@@ -286,31 +288,31 @@ def run_sweep(
     t0 = time.perf_counter()
     say = progress if verbose else None
 
-    def run(cases: list[Case], bar: _Progress, follow: Follow | None = None) -> None:
+    def run(cases: list[Case], bar: _Progress, cont: _Continuation | None = None) -> None:
         ordered = _structure_order(cases)
-        if executor is not None:  # another engine: what follows runs in rounds
+        if executor is not None:  # another engine: what follows runs in waves
             while ordered:
                 executor(ordered, out_dir, results, bar, verbose)
-                if follow is None:
+                if cont is None:
                     return
                 records = finished_records(out_dir)
                 ordered = [c for case in ordered if case.name in records
-                           for c in follow(records[case.name])]
+                           for c in cont.follow(records[case.name])]
                 bar.todo += len(ordered)
         elif bar.jobs == 1:
-            _run_inline(ordered, out_dir, results, bar, say, reuse_builds, follow)
+            _run_inline(ordered, out_dir, results, bar, say, reuse_builds, cont)
         else:
             _run_parallel(ordered, out_dir, results, bar, bar.jobs, verbose, reuse_builds,
-                          follow)
+                          cont)
 
     tried: set[tuple[str, str]] = set()
     if spec.neighbours_first:  # continuation: the seeds first, each case after its parent
-        first, follow = _continuation(spec, todo, finished_records(out_dir), tried)
-        bar = _Progress(len(spec.cases), len(first), jobs, progress)
+        cont = _Continuation(spec, todo, finished_records(out_dir), tried)
+        bar = _Progress(len(spec.cases), len(cont.first), jobs, progress)
         if progress:
-            progress(f"continuation: {len(first)} case(s) to start with (the seeds from the "
-                     "solo laps), the others each from its verified parent")
-        run(first, bar, follow)
+            progress(f"continuation: {len(cont.first)} case(s) to start with (the seeds from "
+                     "the solo laps), the others each from its verified parent")
+        run(cont.first, bar, cont)
     else:
         run(todo, bar)
     reused = bar.reused_s
@@ -388,36 +390,51 @@ def _neighbour_passes(
         reused += bar.reused_s
 
 
-def _continuation(
-    spec: SweepSpec,
-    todo: list[Case],
-    records: dict[str, dict[str, Any]],
-    tried: set[tuple[str, str]],
-) -> tuple[list[Case], Follow]:
-    """The first cases of a continuation sweep (the seeds to run, the cases without
-    neighbour starts, and the children of parents verified in an earlier run) and the
-    ``follow`` that makes a case's children ready, from its solution, once it is
-    verified. Each (child, parent) pair run goes into ``tried``."""
-    parents = spec.continuation_parents()
-    children: dict[str, list[str]] = {}
-    for child, parent in parents.items():
-        children.setdefault(parent, []).append(child)
-    waiting = {c.name: c for c in todo if c.neighbour_starts and c.name in parents}
+class _Continuation:
+    """The order of a continuation sweep: :attr:`first` (the seeds to run, the cases
+    without neighbour starts, and the children of parents verified in an earlier run),
+    :meth:`follow` (the children a verified case makes ready, from its solution) and
+    :meth:`spare` (for a process that would wait: a waiting case with another verified
+    neighbour). Each (case, neighbour) pair run goes into ``tried``."""
 
-    def follow(record: dict[str, Any]) -> list[Case]:
+    def __init__(self, spec: SweepSpec, todo: list[Case], records: dict[str, dict[str, Any]],
+                 tried: set[tuple[str, str]]) -> None:
+        self.spec, self.tried = spec, tried
+        parents = spec.continuation_parents()
+        self.children: dict[str, list[str]] = {}
+        for child, parent in parents.items():
+            self.children.setdefault(parent, []).append(child)
+        self.waiting = {c.name: c for c in todo if c.neighbour_starts and c.name in parents}
+        self.verified: dict[str, str] = {}  # case -> its solution, verified so far
+        names = {c.name for c in todo}
+        self.first = [c for c in todo if c.name not in self.waiting]
+        for name, record in records.items():
+            if name not in names:
+                self.first += self.follow(record)
+
+    def _start(self, name: str, near: str) -> Case:
+        self.tried.add((name, near))
+        return dataclasses.replace(self.waiting.pop(name), start_from=self.verified[near],
+                                   start_case=near)
+
+    def follow(self, record: dict[str, Any]) -> list[Case]:
+        """The cases ready once ``record``'s case has finished: its children, if it is
+        verified."""
         if not case_record_ok(record) or not record.get("solution"):
             return []
-        ready = []
-        for name in children.get(record["case"], ()):
-            case = waiting.pop(name, None)
-            if case is not None:
-                tried.add((name, record["case"]))
-                ready.append(dataclasses.replace(
-                    case, start_from=record["solution"], start_case=record["case"]))
-        return ready
+        self.verified[record["case"]] = record["solution"]
+        return [self._start(name, record["case"])
+                for name in self.children.get(record["case"], ()) if name in self.waiting]
 
-    first = [c for c in todo if c.name not in waiting]
-    for name, record in records.items():
-        if name not in {c.name for c in todo}:
-            first += follow(record)
-    return first, follow
+    def spare(self) -> Case | None:
+        """A waiting case (in case order) with a verified neighbour other than its
+        parent, from that neighbour (the first in grid order), or None: work for a
+        process that would otherwise wait while its parent's chain is still solving
+        (the start it takes then depends on which neighbour was verified first; its
+        record names it)."""
+        for case in self.spec.cases:
+            if case.name in self.waiting:
+                for near in self.spec.neighbours.get(case.name, ()):
+                    if near in self.verified:
+                        return self._start(case.name, near)
+        return None
