@@ -56,6 +56,12 @@ def _not_converged(bad: list[dict]) -> list[dict]:
                                    "exploitability_s", "replay", "error")} for r in bad]
 
 
+def _replay_error(record: dict) -> float | None:
+    """The largest lap-time error [s] of the case's replay in the environment (every
+    usable game case replayed consistently: within 1 ms, no projection)."""
+    return (record.get("replay") or {}).get("max_abs_lap_time_error_s")
+
+
 def _gap_of(solution: Solution, car: str = "B", other: str = "A") -> float:
     """Initial time gap t_init,car - t_init,other [s]."""
     return solution.car(car).t_init - solution.car(other).t_init
@@ -81,6 +87,7 @@ def trajectories_study(out_dir: str | Path, case: str | None = None) -> dict[str
         "track": solution.scenario.track_name,
         "lap_time_s": solution.lap_times(),
         "exploitability_s": record.get("exploitability_s"),
+        "replay_lap_error_s": _replay_error(record),
         "situations": rows,
         "not_converged": _not_converged(bad),
     }
@@ -110,6 +117,7 @@ def games_study(out_dir: str | Path) -> dict[str, Any]:
             "case": record["case"], "game": record["game"], "leader": record.get("leader"),
             "start": start, "lap_time_s": sol.lap_times(),
             "exploitability_s": record.get("exploitability_s"),
+            "replay_lap_error_s": _replay_error(record),
             "t_gap_init_s": float(t_gap[0]), "t_gap_final_s": float(t_gap[-1]),
             "overtakes": [o.__dict__ for o in solution_overtakes(sol)],
         })
@@ -159,6 +167,7 @@ def energy_study(out_dir: str | Path) -> dict[str, Any]:
             "y_B_m": y_b,
             "B_finishes_ahead": bool(t_gap[-1] < 0),
             "status": record.get("status"),
+            "replay_lap_error_s": _replay_error(record),
             "start_case": record.get("start_case"),  # solved from this neighbour's solution
         })
     cases.sort(key=lambda c: -c["dE_b_target_B_J"])
