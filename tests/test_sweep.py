@@ -447,20 +447,24 @@ B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5]
     assert (summary["done"], summary["failed"], summary["solved_from_neighbours"]) == (1, 3, 0)
 
 
-def test_continuation_grows_from_the_seeds_and_reaches_the_rest(tmp_path):
-    """neighbour_starts = "first": the grid's ends from the solo laps, then one step per
-    round from a verified neighbour; a case that no verified neighbour reaches runs
-    from the solo laps, and a case that failed from every verified neighbour stays
-    failed."""
-    from f1_marl.fileio import append_jsonl
-
-    spec = load_sweep(_write(tmp_path, """
+#: a continuation sweep over one grid field of five values (no solve is run from it)
+CONTINUATION_LINE = """
 [sweep]
 game = "nash"
 neighbour_starts = "first"
 [grid]
 B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
-"""))
+"""
+
+
+def test_continuation_grows_from_the_seeds_and_reaches_the_rest(tmp_path):
+    """neighbour_starts = "first": the grid's ends from the solo laps, then each case from
+    its verified parent (here through another engine, in waves); a case that no
+    verified neighbour reaches runs from the solo laps, and a case that failed from
+    every verified neighbour stays failed."""
+    from f1_marl.fileio import append_jsonl
+
+    spec = load_sweep(_write(tmp_path, CONTINUATION_LINE))
     names = [c.name for c in spec.cases]
     assert spec.neighbours_first and spec.seeds() == (names[0], names[4])
     assert spec.continuation_parents() == {names[1]: names[0], names[3]: names[4],
@@ -524,13 +528,7 @@ def test_continuation_gives_a_waiting_process_a_spare_case(tmp_path):
     once another neighbour of it is verified."""
     from f1_marl.sweep.runner import _Continuation
 
-    spec = load_sweep(_write(tmp_path, """
-[sweep]
-game = "nash"
-neighbour_starts = "first"
-[grid]
-B.dE_b_target = [0.0, -2.0e5, -4.0e5, -6.0e5, -8.0e5]
-"""))
+    spec = load_sweep(_write(tmp_path, CONTINUATION_LINE))
     n = [c.name for c in spec.cases]
     tried = set()
     cont = _Continuation(spec, list(spec.cases), {}, tried)
