@@ -35,33 +35,45 @@ class StartPoint:
     lam_g: np.ndarray | None = None
 
 
+def build_data(scenario: Scenario) -> dict:
+    """The scenario as plain data without what no build depends on (its name,
+    description and source file), each car's vehicle parameters without the fields
+    that are parameter values (:data:`~f1_marl.ocp.transcription.VEHICLE_PARAM_FIELDS`):
+    the common part of :func:`build_key` and the sweep's game-NLP key."""
+    from f1_marl.scenario import scenario_to_dict
+
+    data = scenario_to_dict(scenario)
+    for key in ("name", "description", "source"):
+        data.pop(key, None)
+    for car in data["cars"]:
+        for key in VEHICLE_PARAM_FIELDS:
+            car["params"].pop(key, None)
+    return data
+
+
+def build_digest(data: dict) -> str:
+    """16 hex digits of sha256 over ``data`` as sorted JSON: a build's key."""
+    import hashlib
+    import json
+
+    text = json.dumps(data, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def build_key(
     scenario: Scenario, car: str, n_others: int, options: SolverOptions
 ) -> str:
     """What the compiled NLP of ``car``'s problem (with ``n_others`` other cars as
-    parameters) depends on, hashed: the scenario without its cars, the car's vehicle
-    parameters but those that are parameter values
-    (:data:`~f1_marl.ocp.transcription.VEHICLE_PARAM_FIELDS`) and the preset's name, the
-    number of other cars and the IPOPT options. Two solvers with the same key solve the
-    same NLP (a car's start, battery and energy target are parameter values)."""
-    import dataclasses
-    import hashlib
-    import json
-
-    from f1_marl.scenario import scenario_to_dict
-
-    data = scenario_to_dict(scenario)
-    for key in ("name", "description", "source", "cars"):
-        data.pop(key, None)
-    params = dataclasses.asdict(scenario.car(car).params)
-    for key in (*VEHICLE_PARAM_FIELDS, "name"):
-        params.pop(key, None)
-    text = json.dumps(
-        {"scenario": data, "params": params, "others": n_others, "options": repr(options)},
-        sort_keys=True,
-        default=str,
+    parameters) depends on, hashed: the scenario without its cars (:func:`build_data`),
+    the car's vehicle parameters but those that are parameter values and the preset's
+    name, the number of other cars and the IPOPT options. Two solvers with the same key
+    solve the same NLP (a car's start, battery and energy target are parameter values)."""
+    data = build_data(scenario)
+    params = next(c["params"] for c in data.pop("cars") if c["name"] == car)
+    params.pop("name", None)
+    return build_digest(
+        {"scenario": data, "params": params, "others": n_others, "options": repr(options)}
     )
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 class CarSolver:

@@ -18,13 +18,11 @@ the same way (:attr:`SolverCache.cars`, keyed by
 from __future__ import annotations
 
 import copy
-import hashlib
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-from f1_marl.ocp.transcription import VEHICLE_PARAM_FIELDS
-from f1_marl.scenario import Scenario, scenario_to_dict
+from f1_marl.ocp.car_solver import build_data, build_digest
+from f1_marl.scenario import Scenario
 
 # Fields of a car read from the scenario at solve time (not baked into the build).
 START_FIELDS = ("t_init", "v_init", "y_init", "phi_init", "t_init_range", "y_init_range",
@@ -33,18 +31,14 @@ START_FIELDS = ("t_init", "v_init", "y_init", "phi_init", "t_init_range", "y_ini
 
 def structure_key(scenario: Scenario, leaders: Sequence[str], options: object) -> str:
     """What a game NLP's build depends on, hashed: the scenario without its cars'
-    start fields, the leaders and the IPOPT options (``repr``)."""
-    data = scenario_to_dict(scenario)
-    for key in ("name", "description", "source"):
-        data.pop(key, None)
+    start fields and the vehicle fields that are parameter values
+    (:func:`~f1_marl.ocp.car_solver.build_data`), the leaders and the IPOPT options
+    (``repr``)."""
+    data = build_data(scenario)
     for car in data["cars"]:
         for key in START_FIELDS:
             car.pop(key, None)
-        for key in VEHICLE_PARAM_FIELDS:
-            car["params"].pop(key, None)
-    text = json.dumps({"scenario": data, "leaders": list(leaders), "options": repr(options)},
-                      sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return build_digest({"scenario": data, "leaders": list(leaders), "options": repr(options)})
 
 
 @dataclass

@@ -165,7 +165,6 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
         kwargs["game"] = cache.game_nlp(scenario, leaders, options.game_solver)
         # the solution's build_s counts the reused build; this says it was not spent
         extra["build_reused_s"] = cache.saved_build_s - saved
-    if cache is not None:
         kwargs["solvers"] = cache.response_solvers(
             scenario, options.car_solver, progress, options.jobs
         )
@@ -174,10 +173,9 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
         from f1_marl.games.response import ResponseSolvers
 
         t0 = time.perf_counter()
-        if "solvers" not in kwargs:
-            kwargs["solvers"] = ResponseSolvers(
-                scenario, options.car_solver, progress, options.jobs
-            )
+        kwargs.setdefault(
+            "solvers", ResponseSolvers(scenario, options.car_solver, progress, options.jobs)
+        )
         kwargs["start"], start_record = neighbour_start(
             case, scenario, out_dir, options, kwargs["solvers"], progress
         )

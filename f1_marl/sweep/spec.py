@@ -54,7 +54,9 @@ and last value; cases without a grid are all seeds); every other case runs as so
 its *parent* is verified, from the parent's solution: the neighbour one grid step
 nearer its nearest seed (:meth:`SweepSpec.continuation_parents`), so the solved region
 grows from the seeds, each case starting from a solved neighbour instead of from the
-solo laps, and a process takes the next ready case as soon as it is free. Then the
+solo laps, and a process takes the next ready case as soon as it is free (one that
+would wait takes a *spare* case: a waiting case with another verified neighbour, from
+that neighbour; its record names it). Then the
 rounds above run for the cases whose parent failed (from their other verified
 neighbours); a case that no verified neighbour reaches runs from the solo laps once
 the rounds stop (and can then start its own neighbours); a case that failed from
