@@ -70,7 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument(
         "--gap",
         type=_checked(finite_number),
-        help="initial gap time [s]: car i starts i*GAP after the first car",
+        help="initial gap time [s]: car i starts i*GAP after the first car (negative: "
+        "the last car ahead, at the first car's start time)",
     )
     solve.add_argument("--leader", help="leader of a Stackelberg game (default: first car)")
     solve.add_argument("--car", help="the car of a single-car solve (default: first car)")
@@ -151,9 +152,7 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     if args.preset:
         scenario = on_preset(scenario, args.preset)
     if args.gap is not None:
-        first = scenario.cars[0].t_init
-        for i, car in enumerate(scenario.cars):
-            scenario = scenario.with_car(car.name, t_init=first + i * args.gap)
+        scenario = scenario.with_gap(args.gap)
     for car, target in args.energy_target:
         scenario = scenario.with_car(car, dE_b_target=target)
     return scenario

@@ -151,6 +151,22 @@ class Scenario:
         cars = tuple(new if c.name == name else c for c in self.cars)
         return dataclasses.replace(self, cars=cars, _cache=dict(self._cache))
 
+    def with_gap(self, gap: float) -> Scenario:
+        """Copy with the cars' start times spaced by ``gap`` [s] in the scenario's car
+        order: car i starts i * gap after the first. The earliest start stays the first
+        car's start time, so with a negative gap the last car (now ahead) starts there
+        and the others follow: two scenarios that differ only in the gap's sign are the
+        same race with the names swapped, down to the times (the model is invariant to
+        a common time shift, but IPOPT's path is not, docs/games.md)."""
+        if isinstance(gap, bool) or not isinstance(gap, (int, float)) or not math.isfinite(gap):
+            raise ScenarioError(f"{self.source}: gap must be a finite number of seconds, got {gap!r}")
+        first = self.cars[0].t_init
+        earliest = min(0.0, (len(self.cars) - 1) * float(gap))
+        out = self
+        for i, car in enumerate(self.cars):
+            out = out.with_car(car.name, t_init=first + i * float(gap) - earliest)
+        return out
+
 
 #: Vehicle fields a scenario sets for its cars (start and target), kept by :func:`on_preset`.
 SCENARIO_VEHICLE_FIELDS = ("E_b0", "dE_b_target")

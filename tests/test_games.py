@@ -75,6 +75,46 @@ def test_refined_stackelberg_leader_never_worse_than_nash(scenario, nash):
     assert kinds == [("nash", None), ("stackelberg", "A"), ("stackelberg", "B")]
 
 
+def test_stackelberg_repairs_a_follower_left_off_its_best_response(scenario, solvers):
+    # The follower B started in a slow local optimum of its response (its solo lap
+    # shifted 1 m right, 0.6 s slower than from the left): the KKT point stays in that
+    # basin, where the verification finds B's better response; the repair puts it in
+    # the start and solves the game again, with its cost, to a verified point.
+    cur = {c: solvers.solo(c) for c in ("A", "B")}
+    leader, _, _ = solvers.respond("A", cur, starts=("solo",))
+    follower, _, _ = solvers.respond("B", {**cur, "A": leader}, starts=("solo:-1.0",))
+    start = {"A": leader, "B": follower}
+    unrepaired = solve_stackelberg(
+        scenario, "A", start=start, solvers=solvers, options=GameOptions(repairs=0)
+    )
+    assert unrepaired.status == "not_verified"
+    assert unrepaired.meta["exploitability_s"]["B"] > 1e-3
+    repaired = solve_stackelberg(scenario, "A", start=start, solvers=solvers)
+    assert repaired.converged and repaired.meta["verified"] is True
+    assert repaired.meta["exploitability_s"]["B"] < 1e-3
+    attempts = repaired.meta["attempts"]
+    assert len(attempts) >= 2 and attempts[0]["repair"]["moves"][0]["car"] == "B"
+    assert all(s["cost_weight"] == 1.0 for a in attempts for s in a["stages"])  # leader optimises
+    assert repaired.lap_times()["B"] < unrepaired.lap_times()["B"]
+
+
+def test_game_blocks_follow_positions_not_names(scenario):
+    # The same game with the cars' names swapped is the same NLP up to those names.
+    mirrored = scenario.with_car("A", t_init=scenario.car("B").t_init).with_car(
+        "B", t_init=scenario.car("A").t_init
+    )
+    game, twin = GameNLP(scenario, leaders=("A",)), GameNLP(mirrored, leaders=("B",))
+    assert game.names == ("A", "B") and twin.names == ("B", "A")
+    assert [s.stop for s in game.layout.variables.values()] == [
+        s.stop for s in twin.layout.variables.values()
+    ]
+    assert np.array_equal(game.param_vector(1e-6), twin.param_vector(1e-6))
+    nash, swapped = GameNLP(scenario), GameNLP(mirrored)
+    assert nash.names == ("A", "B") and swapped.names == ("B", "A")
+    z = np.linspace(0.1, 0.9, nash.nlp.n_var)
+    assert set(nash.cars(z)) == {"A", "B"} and list(swapped.cars(z)) == ["A", "B"]
+
+
 def test_three_cars_nash_and_single_leader_two_followers():
     from dataclasses import replace
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from f1_marl.errors import ScenarioError
 from f1_marl.scenario import (
@@ -122,3 +124,32 @@ def test_battery_targets_outside_the_window_name_car_field_and_values():
     assert (
         scenario.with_car("B", E_K2ES_max=0.0, dE_b_target=-1.0e6).car("B").params.E_K2ES_max == 0
     )
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    gap=st.floats(-3.0, 3.0, allow_nan=False),
+    n=st.integers(2, 4),
+    first=st.floats(-5.0, 5.0, allow_nan=False),
+)
+def test_with_gap_spaces_the_cars_and_keeps_the_earliest_start(gap, n, first):
+    from dataclasses import replace
+
+    base = load_scenario("default")
+    spec = base.car("B")
+    cars = (replace(base.car("A"), t_init=first), spec) + tuple(
+        replace(spec, name=f"C{i}") for i in range(n - 2)
+    )
+    sc = base.replace(cars=cars).with_gap(gap)
+    times = [c.t_init for c in sc.cars]
+    assert min(times) == pytest.approx(first, abs=1e-12)
+    for a, b in zip(times, times[1:]):
+        assert b - a == pytest.approx(gap, abs=1e-9)
+    mirrored = base.replace(cars=cars).with_gap(-gap)
+    assert [c.t_init for c in mirrored.cars][::-1] == pytest.approx(times, abs=1e-9)
+
+
+@pytest.mark.parametrize("gap", [float("nan"), float("inf"), "0.5", True])
+def test_with_gap_rejects_what_is_not_a_finite_number(gap):
+    with pytest.raises(ScenarioError, match="gap"):
+        load_scenario("default").with_gap(gap)

@@ -269,10 +269,12 @@ def test_parallel_sweep_over_two_processes(tmp_path):
 
 def test_structure_cache_shares_builds_across_starts_and_energy_targets_only():
     sc = load_scenario("default", mesh_n=12)
-    moved = sc.with_car("B", t_init=-0.5)
+    moved = sc.with_car("B", t_init=0.9)  # still behind A: the same order of blocks
+    swapped = sc.with_car("B", t_init=-0.5)  # B ahead: its block first
     other_energy = sc.with_car("B", dE_b_target=-1.0e5, E_b0=1.9e6)
     heavier = sc.with_car("B", m=900.0)
     assert structure_key(sc, (), "o") == structure_key(moved, (), "o")
+    assert structure_key(sc, (), "o") != structure_key(swapped, (), "o")
     assert structure_key(sc, (), "o") == structure_key(other_energy, (), "o")
     assert structure_key(sc, (), "o") != structure_key(heavier, (), "o")
     assert structure_key(sc, (), "o") != structure_key(sc, ("A",), "o")

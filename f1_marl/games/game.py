@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from f1_marl.games.ibr import position_order
 from f1_marl.games.response import Progress
 from f1_marl.ocp.car_solver import make_car_solution
 from f1_marl.ocp.kkt import KKTBlock, kkt_block
@@ -65,6 +66,17 @@ class Layout:
         return seg
 
 
+def block_order(
+    scenario: Scenario, leaders: Sequence[str], followers: Sequence[str]
+) -> tuple[str, ...]:
+    """The order of the cars' blocks in a game NLP: the leaders, then the followers,
+    each in position order (the car ahead, smallest ``t_init``, first; ties in the
+    scenario's order). Two games that differ only in the cars' names (identical cars,
+    names swapped) get the same NLP up to those names."""
+    ahead = position_order(scenario)
+    return tuple(n for n in ahead if n in leaders) + tuple(n for n in ahead if n in followers)
+
+
 class GameNLP:
     """Outer NLP of a game on ``scenario``: ``leaders`` primal, ``followers`` as KKT."""
 
@@ -94,9 +106,15 @@ class GameNLP:
         if leader_bound and len(leaders) != 1:
             raise ValueError("a leader lap-time bound needs exactly one leader")
         self.scenario = scenario
+        # The blocks in a canonical order, so that a game's solve does not depend on the
+        # cars' names: IPOPT's path (its linear solver's pivots) follows the order of the
+        # variables, and Stackelberg on Catalunya converged with the leader's block first
+        # but hit the iteration limit with the same game's cars named the other way
+        # round (case study 2, docs/case-studies.md).
+        names = block_order(scenario, leaders, followers)
         self.names = names
-        self.leaders = leaders
-        self.followers = followers
+        self.leaders = tuple(n for n in names if n in leaders)
+        self.followers = tuple(n for n in names if n in followers)
         self.options = options or SolverOptions()
         mesh = scenario.mesh()
         self.problems: dict[str, AgentProblem] = {
@@ -265,7 +283,7 @@ class GameNLP:
             out[n] = make_car_solution(pr, z[var[f"w_{n}"].slice], p_n, q_n, lam_x, lam_g)
             offset += n_q
             p_offset += n_p
-        return out
+        return {n: out[n] for n in self.scenario.car_names}
 
     def residuals(self, result: NlpResult) -> dict[str, float]:
         """Max violation of each constraint block at a result (for reports)."""

@@ -42,7 +42,12 @@ def solve_stackelberg(
     for Nash); a Nash solution is the natural start of a refined game.
     ``leader_bound`` [s]: upper bound on the leader's lap time (algorithm 1).
     Verification reports every car's best-response improvement; only the followers'
-    must vanish (a leader may gain by deviating if the followers did not react).
+    must vanish (a leader may gain by deviating if the followers did not react). A
+    follower that can gain more than ``options.exploit_tol`` sits at a stationary point
+    that is not its best response (the KKT conditions are only first-order): it takes
+    that response, the other followers answer it, and the game is solved again from
+    there with its cost, ``options.repairs`` times at most (Catalunya, B leading from
+    ahead: the follower A was 21 ms from its best response, docs/case-studies.md).
     Raises :class:`~f1_marl.errors.SolverError` as :func:`~f1_marl.games.nash.solve_nash`.
     """
     options = options or GameOptions()
@@ -61,7 +66,7 @@ def solve_stackelberg(
         leaders=(leader,),
         followers=followers,
         leader_bound=leader_bound,
-        repairs=0,  # verified, not repaired: a follower's gain is reported, not re-solved
+        repairs=options.repairs,
         options=options,
         start=start,
         solvers=solvers,

@@ -15,7 +15,9 @@ point, Scholtes stages, verification, repair, statistics, and the error on failu
    response, the others answer it one at a time until no lap changes, and the KKT
    solve is repeated from there (``repairs`` times at most) with the cost weighted by
    ``options.repair_cost_weight`` (0: the KKT point nearest the repaired start) over
-   ``options.repair_eps_schedule``; a repair that reaches no fixed point ends the
+   ``options.repair_eps_schedule`` (a game with a leader keeps its cost and stages:
+   the leader optimises its lap against the followers' repaired responses, and only
+   the followers answer in the repair); a repair that reaches no fixed point ends the
    solve (the last solution is judged). In a Nash game, when the KKT solve from a
    repair's fixed point is not verified, the fixed point itself (polished by warm
    best responses, then verified) is the result if it passes (status
@@ -265,9 +267,11 @@ def solve_kkt_game(
         return candidate
 
     for attempt in range(repairs + 1):
+        # A game with a leader keeps its cost (the summed laps, the leader's objective)
+        # and its stages after a repair: without the cost its leader would not optimise.
         weight, schedule = (
             (1.0, options.eps_schedule)
-            if attempt == 0
+            if attempt == 0 or game.leaders
             else (options.repair_cost_weight, options.repair_eps_schedule)
         )
         cars, stages, result = run_stages(

@@ -2,12 +2,13 @@
 
 Building the stacked-KKT NLP is most of a game's build time (15-17 s of the 20 s on the
 full Catalunya lap, docs/benchmarks.md), and it depends only on the problem's
-structure: the mesh, every car's vehicle parameters, the switches and which cars lead.
-A car's start (``t_init``, and ``v_init``, ``y_init``, ``phi_init`` of a fixed start) is
-an NLP parameter that :class:`~f1_marl.games.game.GameNLP` reads from its ``scenario``
-at every solve, so cases that differ only in their start times (the gaps of case
-study 2) share one build: the cached NLP is handed out as a shallow copy bound to the
-case's scenario. The battery's start and target (``E_b0``, ``dE_b_target``) are NLP
+structure: the mesh, every car's vehicle parameters, the switches, which cars lead and
+the order of the cars' blocks (which follows their positions at the start). A car's
+start (``t_init``, and ``v_init``, ``y_init``, ``phi_init`` of a fixed start) is an NLP
+parameter that :class:`~f1_marl.games.game.GameNLP` reads from its ``scenario`` at
+every solve, so cases that differ only in their start times and keep the cars' order
+(the gaps of case study 2 of one sign) share one build: the cached NLP is handed out
+as a shallow copy bound to the case's scenario. The battery's start and target (``E_b0``, ``dE_b_target``) are NLP
 parameters too, read from the case's cars at every solve, so the cases of an energy
 sweep share one build as well (its problems rebound to the case's vehicle parameters,
 which the solutions carry). The single-car solvers of the best responses are shared
@@ -32,13 +33,20 @@ START_FIELDS = ("t_init", "v_init", "y_init", "phi_init", "t_init_range", "y_ini
 def structure_key(scenario: Scenario, leaders: Sequence[str], options: object) -> str:
     """What a game NLP's build depends on, hashed: the scenario without its cars'
     start fields and the vehicle fields that are parameter values
-    (:func:`~f1_marl.ocp.car_solver.build_data`), the leaders and the IPOPT options
-    (``repr``)."""
+    (:func:`~f1_marl.ocp.car_solver.build_data`), the leaders, the order of the cars'
+    blocks (:func:`~f1_marl.games.game.block_order`: it follows the start times) and the
+    IPOPT options (``repr``)."""
+    from f1_marl.games.game import block_order
+
     data = build_data(scenario)
     for car in data["cars"]:
         for key in START_FIELDS:
             car.pop(key, None)
-    return build_digest({"scenario": data, "leaders": list(leaders), "options": repr(options)})
+    followers = [n for n in scenario.car_names if n not in leaders]
+    order = list(block_order(scenario, leaders, followers))
+    return build_digest(
+        {"scenario": data, "leaders": list(leaders), "order": order, "options": repr(options)}
+    )
 
 
 @dataclass

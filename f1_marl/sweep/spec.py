@@ -20,6 +20,7 @@ File format (TOML; energies in J, times in s, like the scenario files)::
     [base]                       # overrides applied to every case
     track = "Monza"
     gap = 0.1                    # s: car i starts i * gap after the first car
+                                 # (Scenario.with_gap: negative, the last car ahead)
     A.dE_b_target = 0.0          # per-car: any CarSpec or VehicleParams field, or preset
 
     [grid]                       # every combination of these lists
@@ -313,9 +314,7 @@ def apply_overrides(scenario: Scenario, overrides: dict[str, Any], case: str = "
                     cars=tuple(new if c.name == car else c for c in scenario.cars)
                 )
         if "gap" in overrides:
-            first = scenario.cars[0].t_init
-            for i, c in enumerate(scenario.cars):
-                scenario = scenario.with_car(c.name, t_init=first + i * float(overrides["gap"]))
+            scenario = scenario.with_gap(float(overrides["gap"]))
         for car, fld, value in per_car:
             if fld.endswith("_range"):
                 scenario = scenario.with_car(car, **{fld: tuple(float(x) for x in value)})
