@@ -211,12 +211,13 @@ def test_stored_case_study_1_shows_the_papers_pattern():
 
 def test_stored_case_study_2_is_mirrored_and_verified():
     """baselines/studies/games-compared.json (Catalunya, made by scripts/case_studies.py):
-    the Nash solutions with B behind and ahead mirror each other's laps within the
-    verification's 1 ms, every stored case's followers are verified and it replays,
-    the stored overtakes are sign changes of the gap, and the cases not verified are
-    listed, not stored."""
+    a mirrored case (places, and roles, swapped; Scenario.with_gap keeps the car ahead at
+    the first start time) is the same solution with the names swapped, every stored
+    case's followers are verified and it replays, the stored overtakes are sign changes
+    of the gap, the cases not verified are listed, not stored, and a start whose three
+    games are all stored has its taxonomy."""
     data = json.loads((ROOT / "baselines" / "studies" / "games-compared.json").read_text())
-    assert "nash_mirrored_max_error_s" in data["checks"]
+    assert data["checks"]["nash_mirrored_max_error_s"] < 1e-9
     by_start = {c["start"]: c for c in data["cases"] if c["game"] == "nash"}
     for car, other in (("A", "B"), ("B", "A")):
         assert by_start["B behind"]["lap_time_s"][car] == pytest.approx(
@@ -226,7 +227,12 @@ def test_stored_case_study_2_is_mirrored_and_verified():
     assert all(c["replay_lap_error_s"] < 1e-3 for c in data["cases"])
     for mirrored in ("sg_leader_ahead_mirrored_max_error_s", "sg_leader_behind_mirrored_max_error_s"):
         if mirrored in data["checks"]:
-            assert data["checks"][mirrored] < 1e-3
+            assert data["checks"][mirrored] < 1e-9
+    for start in ("B behind", "B ahead"):
+        games = {(c["game"], c["leader"]) for c in data["cases"] if c["start"] == start}
+        if len(games) == 3:
+            assert data["taxonomy"][start]["case"] in (
+                "non-dominant", "dominant", "concurrent", "nonconcurrent", "stalemate")
     nash = [c for c in data["cases"] if c["game"] == "nash"]
     assert sorted(c["start"] for c in nash) == ["B ahead", "B behind"]
     for case in data["cases"]:
