@@ -159,7 +159,9 @@ class Scenario:
         same race with the names swapped, down to the times (the model is invariant to
         a common time shift, but IPOPT's path is not, docs/games.md)."""
         if isinstance(gap, bool) or not isinstance(gap, (int, float)) or not math.isfinite(gap):
-            raise ScenarioError(f"{self.source}: gap must be a finite number of seconds, got {gap!r}")
+            raise ScenarioError(
+                f"{self.source}: gap must be a finite number of seconds, got {gap!r}"
+            )
         first = self.cars[0].t_init
         earliest = min(0.0, (len(self.cars) - 1) * float(gap))
         out = self

@@ -143,7 +143,7 @@ def test_with_gap_spaces_the_cars_and_keeps_the_earliest_start(gap, n, first):
     sc = base.replace(cars=cars).with_gap(gap)
     times = [c.t_init for c in sc.cars]
     assert min(times) == pytest.approx(first, abs=1e-12)
-    for a, b in zip(times, times[1:]):
+    for a, b in zip(times, times[1:], strict=False):
         assert b - a == pytest.approx(gap, abs=1e-9)
     mirrored = base.replace(cars=cars).with_gap(-gap)
     assert [c.t_init for c in mirrored.cars][::-1] == pytest.approx(times, abs=1e-9)

@@ -107,10 +107,9 @@ class GameNLP:
             raise ValueError("a leader lap-time bound needs exactly one leader")
         self.scenario = scenario
         # The blocks in a canonical order, so that a game's solve does not depend on the
-        # cars' names: IPOPT's path (its linear solver's pivots) follows the order of the
-        # variables, and Stackelberg on Catalunya converged with the leader's block first
-        # but hit the iteration limit with the same game's cars named the other way
-        # round (case study 2, docs/case-studies.md).
+        # cars' names: IPOPT's path follows the order of the variables (on Catalunya,
+        # Stackelberg with B leading from behind hit the iteration limit with A's block
+        # first and converged with B's first; docs/games.md, "The order of the blocks").
         names = block_order(scenario, leaders, followers)
         self.names = names
         self.leaders = tuple(n for n in names if n in leaders)

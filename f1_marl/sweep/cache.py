@@ -8,11 +8,11 @@ start (``t_init``, and ``v_init``, ``y_init``, ``phi_init`` of a fixed start) is
 parameter that :class:`~f1_marl.games.game.GameNLP` reads from its ``scenario`` at
 every solve, so cases that differ only in their start times and keep the cars' order
 (the gaps of case study 2 of one sign) share one build: the cached NLP is handed out
-as a shallow copy bound to the case's scenario. The battery's start and target (``E_b0``, ``dE_b_target``) are NLP
-parameters too, read from the case's cars at every solve, so the cases of an energy
-sweep share one build as well (its problems rebound to the case's vehicle parameters,
-which the solutions carry). The single-car solvers of the best responses are shared
-the same way (:attr:`SolverCache.cars`, keyed by
+as a shallow copy bound to the case's scenario. The battery's start and target
+(``E_b0``, ``dE_b_target``) are NLP parameters too, read from the case's cars at every
+solve, so the cases of an energy sweep share one build as well (its problems rebound
+to the case's vehicle parameters, which the solutions carry). The single-car solvers
+of the best responses are shared the same way (:attr:`SolverCache.cars`, keyed by
 :func:`~f1_marl.ocp.car_solver.build_key`).
 """
 
