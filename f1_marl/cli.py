@@ -96,6 +96,12 @@ def _parser() -> argparse.ArgumentParser:
         help="games: processes for the best responses' starts (default: the core count; "
         "the same result as 1)",
     )
+    solve.add_argument(
+        "--start-fixed-point",
+        action="store_true",
+        help="nash: return the start point, without the KKT solve, when it is a fixed point "
+        "of the best responses that passes the verification and replays",
+    )
     solve.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
     solve.add_argument("--out", default="out", help="output folder (solution .npz and .png)")
     solve.add_argument("--no-plot", action="store_true", help="do not save a figure")
@@ -134,6 +140,7 @@ def _check_solve_arguments(parser: argparse.ArgumentParser, args: argparse.Names
         "--car": (args.car, ("single",)),
         "--eps": (args.eps, ("nash", "stackelberg", "refined")),
         "--jobs": (args.jobs, ("nash", "stackelberg", "refined", "ibr")),
+        "--start-fixed-point": (args.start_fixed_point or None, ("nash",)),
     }
     for option, (value, games) in only.items():
         if value is not None and args.game not in games:
@@ -272,6 +279,7 @@ def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
         car_solver=car_opts,
         game_solver=replace(GameOptions().game_solver, linear_solver=args.linear_solver),
         jobs=args.jobs or os.cpu_count() or 1,
+        start_fixed_point=args.start_fixed_point,
     )
     if args.eps:
         game_opts = replace(game_opts, eps_schedule=tuple(args.eps))

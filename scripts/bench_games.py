@@ -201,10 +201,16 @@ def main() -> None:
     )
     parser.add_argument("--repairs", type=int, default=GameOptions.repairs)
     parser.add_argument("--repair-responses", type=int, default=GameOptions.repair_responses)
+    parser.add_argument(
+        "--start-fixed-point", action="store_true",
+        help="Nash: return the start point when it is a verified fixed point "
+        "(GameOptions.start_fixed_point)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     options = GameOptions(jobs=args.jobs, coarse_mesh_n=args.coarse_n, repairs=args.repairs,
-                          repair_responses=args.repair_responses)
+                          repair_responses=args.repair_responses,
+                          start_fixed_point=args.start_fixed_point)
     out = Path(args.out or f"out/bench_games_{Path(args.track).stem}_{args.n or 'default'}")
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"

@@ -234,6 +234,14 @@ def test_bad_solve_arguments_are_usage_errors(argv, argument, capsys):
     assert f"argument {argument}:" in err and "Traceback" not in err
 
 
+def test_start_fixed_point_is_a_nash_option_only(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["solve", "stackelberg", "--start-fixed-point"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--start-fixed-point" in err and "Traceback" not in err
+
+
 def test_unreachable_energy_target_is_refused_before_solving(tmp_path, capsys):
     code = main(["solve", "single", "--energy-target", "A=3", "--out", str(tmp_path), "--quiet"])
     err = capsys.readouterr().err

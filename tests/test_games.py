@@ -98,6 +98,27 @@ def test_stackelberg_repairs_a_follower_left_off_its_best_response(scenario, sol
     assert repaired.lap_times()["B"] < unrepaired.lap_times()["B"]
 
 
+def test_nash_returns_a_start_fixed_point_only_when_verified_and_replaying(scenario):
+    # GameOptions.start_fixed_point: five start sweeps reach a fixed point of the best
+    # responses. At N = 100 it is verified and replays: returned, no KKT solve. At
+    # N = 60 it is verified too, but its open-loop replay drifts (78 ms, projected
+    # steps): the KKT solve runs as without the option.
+    options = GameOptions(start_fixed_point=True, start_sweeps=5)
+    fine = solve_nash(load_scenario("default", mesh_n=100), options=options)
+    assert fine.meta["start"]["ibr_status"] == "fixed_point"
+    assert fine.status == "best_response_fixed_point" and fine.meta["verified"] is True
+    assert all(e < 1e-3 for e in fine.meta["exploitability_s"].values())
+    assert fine.meta["replay"]["consistent"] and fine.stats["iterations"] == 0
+    assert [a["stages"] for a in fine.meta["attempts"]] == [[]]
+    coarse = solve_nash(scenario, options=options)
+    first = coarse.meta["attempts"][0]
+    assert first["stages"] == [] and first["replay"]["consistent"] is False
+    assert coarse.status == "Solve_Succeeded" and coarse.meta["verified"] is True
+    assert coarse.meta["attempts"][1]["stages"]  # the KKT solve ran after it
+    default = solve_nash(scenario, options=GameOptions(start_sweeps=5))
+    assert coarse.lap_times() == default.lap_times()
+
+
 def test_game_blocks_follow_positions_not_names(scenario):
     # The same game with the cars' names swapped is the same NLP up to those names.
     mirrored = scenario.with_car("A", t_init=scenario.car("B").t_init).with_car(

@@ -33,6 +33,10 @@ class GameOptions:
     # 3.3 ms from its best response: not the default.
     repair_eps_schedule: Sequence[float] = (1e-6,)
     jobs: int = 1  # processes for the starts of every best response (same results)
+    # Nash: when the start point is a fixed point of the best responses, verify it first
+    # and, verified and replaying, return it without the KKT solve (status
+    # best_response_fixed_point). Off by default: the result is then IBR's, not KKT's.
+    start_fixed_point: bool = False
     repair_responses: int = 6  # best responses a repair computes before the KKT re-solve, at most
     # Mesh continuation (f1_marl.games.continuation): the game first solved on a mesh of
     # this many nodes, its equilibrium the start of the solve on the scenario's mesh
@@ -72,6 +76,7 @@ class GameOptions:
                 except ValueError as exc:
                     raise InvalidParameterError(f"{where} {name!r}: {exc}") from None
         flag(self.verify, f"{where} 'verify'")
+        flag(self.start_fixed_point, f"{where} 'start_fixed_point'")
         whole_number(self.restarts, f"{where} 'restarts'", minimum=0)
         finite_number(self.exploit_tol, f"{where} 'exploit_tol'", minimum=0.0)
         whole_number(self.repairs, f"{where} 'repairs'", minimum=0)

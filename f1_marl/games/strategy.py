@@ -143,7 +143,7 @@ def fixed_point_solution(
     )
     if progress:
         progress(
-            f"the repair's fixed point (polished: {polished.status}, "
+            f"the fixed point (polished: {polished.status}, "
             f"{polished.stats['sweeps']} sweeps): exploitability " + format_gains(report)
         )
     return solution
@@ -259,14 +259,30 @@ def solve_kkt_game(
             if progress:
                 error = replay["max_abs_lap_time_error_s"]
                 progress(
-                    "the repair's fixed point does not replay consistently in the env "
+                    "the fixed point does not replay consistently in the env "
                     f"(lap error {'a car did not finish' if error is None else f'{error:.3g} s'}, "
                     f"{replay['projections']} projected steps): not taken"
                 )
             return None
         return candidate
 
-    for attempt in range(repairs + 1):
+    solution: Solution | None = None
+    result = None
+    if (
+        options.start_fixed_point
+        and options.verify
+        and not game.leaders
+        and leader_bound is None
+        and meta.get("start", {}).get("ibr_status") == "fixed_point"
+    ):
+        # The start is already a fixed point of every car's best responses: verified
+        # from the thorough starts, it is an equilibrium by the verification's own test
+        # (Catalunya: 0.000 ms for both cars, while the KKT solve spends 73 iterations
+        # moving to a nearby KKT point, docs/benchmarks.md).
+        if progress:
+            progress("the start point is a fixed point of the best responses: verifying it")
+        solution = verified_fixed_point(start)
+    for attempt in range(0 if solution is not None else repairs + 1):
         # A game with a leader keeps its cost (the summed laps, the leader's objective)
         # and its stages after a repair: without the cost its leader would not optimise.
         weight, schedule = (
@@ -327,11 +343,12 @@ def solve_kkt_game(
     solution.meta["attempts"] = attempts
     taken_fixed = solution.status == FIXED_POINT  # judged (verified) when it was taken
     if taken_fixed and progress:
-        progress(f"{label}: verified at the repair's fixed point of best responses")
+        progress(f"{label}: verified at a fixed point of the best responses")
     if not taken_fixed:
         solution.meta["verified"] = None  # not checked (verification off, or no convergence)
     if (
         not taken_fixed
+        and result is not None
         and result.success
         and options.verify
         and not judge_verification(solution, options.exploit_tol)
@@ -348,7 +365,7 @@ def solve_kkt_game(
         iterations=sum(s["iterations"] for a in attempts for s in a["stages"]),
         solve_s=sum(s["solve_s"] for a in attempts for s in a["stages"]),
     )
-    if raise_on_failure and not result.success and not taken_fixed:
+    if raise_on_failure and not taken_fixed and not result.success:
         raise SolverError(
             f"{label}: IPOPT did not converge (status {result.status}); the "
             "last iterate is kept in error.solution",
