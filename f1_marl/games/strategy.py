@@ -5,7 +5,10 @@ point, Scholtes stages, verification, repair, statistics, and the error on failu
    sweeps, every response from several starts), so each car's strategy is a best
    response to the others and carries its IPOPT multipliers, mapped into the KKT
    variables; with ``options.coarse_mesh_n``, from the same game's equilibrium on a
-   coarser mesh instead (:mod:`f1_marl.games.continuation`);
+   coarser mesh instead (:mod:`f1_marl.games.continuation`); with
+   ``options.start_fixed_point`` (Nash), a start that is a fixed point of the best
+   responses is verified and replayed first, and returned if it passes (status
+   :data:`FIXED_POINT`, no KKT solve);
 2. the game NLP (:class:`~f1_marl.games.game.GameNLP`) solved stage by stage over
    ``options.eps_schedule``, each stage warm-started from the previous one;
 3. verification (:mod:`f1_marl.games.verify`): every car's best response to the others;
