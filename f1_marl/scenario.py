@@ -158,15 +158,12 @@ class Scenario:
         and the others follow: two scenarios that differ only in the gap's sign are the
         same race with the names swapped, down to the times (the model is invariant to
         a common time shift, but IPOPT's path is not, docs/games.md)."""
-        if isinstance(gap, bool) or not isinstance(gap, (int, float)) or not math.isfinite(gap):
-            raise ScenarioError(
-                f"{self.source}: gap must be a finite number of seconds, got {gap!r}"
-            )
+        gap = _number(gap, f"{self.source}: gap [s]")
         first = self.cars[0].t_init
-        earliest = min(0.0, (len(self.cars) - 1) * float(gap))
+        earliest = min(0.0, (len(self.cars) - 1) * gap)
         out = self
         for i, car in enumerate(self.cars):
-            out = out.with_car(car.name, t_init=first + i * float(gap) - earliest)
+            out = out.with_car(car.name, t_init=first + i * gap - earliest)
         return out
 
 

@@ -275,7 +275,6 @@ def solve_kkt_game(
         options.start_fixed_point
         and options.verify
         and not game.leaders
-        and leader_bound is None
         and meta.get("start", {}).get("ibr_status") == "fixed_point"
     ):
         # The start is already a fixed point of every car's best responses: verified
