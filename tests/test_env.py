@@ -472,3 +472,45 @@ def test_bad_env_arguments_are_domain_errors(kwargs):
         parallel_env(**kwargs)
     with pytest.raises(EnvArgumentError, match=name):
         F1VecEnv(n_races=2, **kwargs)
+
+
+NON_REAL_ACTIONS = [
+    np.array([0.0, 0.0, 0.5j, 0.0]),  # complex: numpy would drop the imaginary part
+    [0.0, 0.0, 1j, 0.0],
+    np.array([0.1, 0.0, -1.0, 0.0], dtype=object),
+    np.array(["0.1", "0", "-1", "0"]),
+    np.array([True, False, False, False]),
+]
+
+
+@pytest.mark.parametrize("action", NON_REAL_ACTIONS, ids=["complex", "list", "object", "str", "b"])
+def test_non_real_actions_are_refused_naming_the_agent(action) -> None:
+    env = _shared_env()
+    env.reset(seed=0)
+    with pytest.raises(EnvArgumentError, match=r"action of agent 'B' is (complex|not numeric)"):
+        env.step({"A": np.zeros(4, np.float32), "B": action})
+    aec = f1_marl.env(**COARSE)
+    aec.reset(seed=0)
+    with pytest.raises(EnvArgumentError, match="action of agent 'A'"):
+        aec.step(action)  # on A's own turn, not when the last car acts
+
+
+def test_aec_env_raises_reset_needed_out_of_turn() -> None:
+    aec = f1_marl.env(**COARSE)
+    with pytest.raises(ResetNeededError, match="never reset"):
+        aec.step(np.zeros(4, np.float32))
+    aec.reset(seed=0)
+    wild = np.array([0.0, 0.0, -1.0, 1.0], np.float32)  # both cars steer off the track
+    while aec.agents:
+        agent = aec.agent_selection
+        done = aec.terminations[agent] or aec.truncations[agent]
+        if done:
+            with pytest.raises(EnvArgumentError, match=f"agent {agent!r} is done"):
+                aec.step(wild)
+        aec.step(None if done else wild)
+    with pytest.raises(ResetNeededError, match="race is over"):
+        aec.step(None)
+    with pytest.raises(ResetNeededError, match="race is over"):
+        aec.step(wild)
+    aec.reset(seed=1)  # a new race steps again
+    aec.step(np.zeros(4, np.float32))

@@ -18,7 +18,8 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor  # noqa: E402
 
-from f1_marl.env.vec_env import F1VecEnv  # noqa: E402
+from f1_marl.env import F1VecEnv  # noqa: E402  (the package exports it)
+from f1_marl.env.vec_env import MAX_RACES  # noqa: E402
 
 COARSE = {"mesh_n": 120}
 
@@ -168,3 +169,42 @@ def test_vec_env_checks_its_seeds_options_and_start_ranges() -> None:
         F1VecEnv(sc, n_races=1)
     with pytest.raises(EnvArgumentError, match=r"'v' of agent 'A' is 1000000.0 m/s.*scenario"):
         parallel_env(scenario=sc.with_car("A", v_init=1e6)).reset(seed=0)
+
+
+def test_vec_env_checks_n_races() -> None:
+    assert F1VecEnv(n_races=np.int64(2), **COARSE).n_races == 2
+    assert type(F1VecEnv(n_races=np.int32(1), **COARSE).n_races) is int
+    for bad in (True, np.bool_(True), 2.0, "2", None):
+        with pytest.raises(EnvArgumentError, match=r"n_races must be an integer >= 1, got"):
+            F1VecEnv(n_races=bad, **COARSE)
+    for bad in (0, -3, MAX_RACES + 1, 10**7):
+        with pytest.raises(EnvArgumentError, match=rf"n_races must be .* got {bad}$"):
+            F1VecEnv(n_races=bad, **COARSE)  # refused before any allocation
+
+
+def test_vec_env_raises_reset_needed_and_refuses_non_real_actions() -> None:
+    import f1_marl.env.vec_env as vec_env_module
+
+    assert F1VecEnv is vec_env_module.F1VecEnv
+    venv = F1VecEnv(n_races=2, seed=0, **COARSE)
+    with pytest.raises(ResetNeededError, match="never reset"):
+        venv.step(np.zeros((4, 4)))
+    venv.reset()
+    with pytest.raises(ResetNeededError, match="step_async"):
+        venv.step_wait()
+    for bad in (np.zeros((4, 4)) + 1j, np.zeros((4, 4), dtype=object), np.full((4, 4), "x")):
+        with pytest.raises(
+            EnvArgumentError, match=r"actions of the F1VecEnv \(cars \['A', 'B'\]\) is"
+        ):
+            venv.step(bad)
+    venv.step_async(np.zeros((4, 4)))
+    venv.step_wait()
+    with pytest.raises(ResetNeededError, match="step_async"):
+        venv.step_wait()  # the actions were taken by the step before
+
+
+def test_single_car_env_refuses_complex_actions() -> None:
+    env = SingleCarEnv(**COARSE)
+    env.reset(seed=0)
+    with pytest.raises(EnvArgumentError, match="action of agent 'B' is complex"):
+        env.step(np.array([0.0, 0.0, -1.0, 0.5j]))

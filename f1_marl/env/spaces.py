@@ -68,6 +68,7 @@ OWN_FEATURES: tuple[str, ...] = (
 ACTION_MODES = ("normalized", "physical")
 NORMALIZED_ACTIONS: tuple[str, ...] = ("throttle", "mguk", "brake", "lateral")
 _ACTION_LIMIT = 1.0 + 1e-6  # normalized actions: [-1, 1] and float32 rounding
+_REAL_KINDS = "fiu"  # numpy dtype kinds taken as actions: float, signed and unsigned int
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,6 +185,29 @@ def action_space(mode: str, p: object) -> spaces.Box:
     raise EnvArgumentError(f"action mode must be one of {ACTION_MODES}, got {mode!r}")
 
 
+def real_array(values: object, who: str) -> np.ndarray:
+    """``values`` as a float64 array, or an :class:`~f1_marl.errors.EnvArgumentError`
+    naming ``who``: only real numbers (float, int dtypes) are actions; complex values
+    (numpy would drop the imaginary part with a warning), bools, strings, bytes and
+    objects are refused. The one dtype check of every env view (ParallelEnv, AEC,
+    SingleCarEnv through :func:`check_action`, and the VecEnv)."""
+    try:
+        raw = np.asarray(values)
+    except (TypeError, ValueError):
+        raise EnvArgumentError(f"{who} is not numeric: {_short(values)}") from None
+    kind = raw.dtype.kind
+    if kind not in _REAL_KINDS:
+        what = "complex (only real numbers are actions)" if kind == "c" else "not numeric"
+        raise EnvArgumentError(f"{who} is {what}, dtype {raw.dtype}: {_short(values)}")
+    return raw.astype(np.float64, copy=False)
+
+
+def _short(value: object, limit: int = 200) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a batch of actions can be large)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def check_action(agent: str, action: object, mode: str, clip: bool = False) -> list[float]:
     """The action of ``agent`` as floats, or a ValueError naming the agent and the
     problem: not numeric, wrong shape, not finite, or (normalized mode, unless
@@ -192,11 +216,7 @@ def check_action(agent: str, action: object, mode: str, clip: bool = False) -> l
     if isinstance(action, np.ndarray) and action.shape == (size,) and action.dtype.kind == "f":
         out = action.tolist()
     else:
-        try:
-            values = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            message = f"action of agent {agent!r} is not numeric: {action!r}"
-            raise EnvArgumentError(message) from None
+        values = real_array(action, f"action of agent {agent!r}")
         if values.shape != (size,):
             raise EnvArgumentError(
                 f"action of agent {agent!r} must have shape ({size},) in {mode} "

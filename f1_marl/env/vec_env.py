@@ -38,8 +38,9 @@ from f1_marl.env.spaces import (
     build_layout,
     observation_space,
     observe_batch,
+    real_array,
 )
-from f1_marl.errors import EnvArgumentError
+from f1_marl.errors import EnvArgumentError, ResetNeededError
 from f1_marl.scenario import Scenario, load_scenario
 from f1_marl.sim import (
     NPX,
@@ -54,6 +55,26 @@ from f1_marl.sim import (
     step,
     wake,
 )
+
+MAX_RACES = 100_000
+"""Most races one F1VecEnv holds: a step of two-car races peaks at about 3 kB per race
+(59 MB measured at 20 000 races, more with more cars), so 100 000 races need a few
+hundred MB; far more ran out of memory in reset()."""
+
+
+def check_n_races(n_races: object) -> int:
+    """``n_races`` as an int: an integer (Python or numpy, not a bool) in
+    [1, :data:`MAX_RACES`], else an :class:`~f1_marl.errors.EnvArgumentError` naming it."""
+    if isinstance(n_races, (bool, np.bool_)) or not isinstance(n_races, (int, np.integer)):
+        raise EnvArgumentError(
+            f"n_races must be an integer >= 1, got {n_races!r} ({type(n_races).__name__})"
+        )
+    if not 1 <= n_races <= MAX_RACES:
+        raise EnvArgumentError(
+            f"n_races must be an integer in [1, {MAX_RACES}] (MAX_RACES: about 3 kB of "
+            f"memory per race and step), got {n_races!r}"
+        )
+    return int(n_races)
 
 
 class BatchedDriver(Protocol):
@@ -106,8 +127,7 @@ class F1VecEnv(VecEnv):
         opponents: Mapping[str, BatchedDriver] | None = None,
         **scenario_overrides: Any,
     ) -> None:
-        if not isinstance(n_races, int) or n_races < 1:
-            raise EnvArgumentError(f"n_races must be an integer >= 1, got {n_races!r}")
+        n_races = check_n_races(n_races)
         check_scenario_keywords(scenario_overrides)
         self.scenario = load_scenario(scenario, **scenario_overrides)
         self.rules = Rules.create(
@@ -161,6 +181,7 @@ class F1VecEnv(VecEnv):
             self._rng = np.random.default_rng(self._seeds[0])
         self._reset_seeds()
         self._reset_options()
+        self._actions = None  # actions stored before the reset belong to no step
         self.state, self._E_b_target = self._starts(self.n_races)
         self._override = self._no_override(self.n_races)
         self._steps = np.zeros(self.n_races, dtype=np.int64)
@@ -174,11 +195,16 @@ class F1VecEnv(VecEnv):
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         """Advance every race by one mesh interval; returns (obs, rewards, dones, infos)."""
-        if self.state is None or self._actions is None:
-            raise ValueError("call reset() and step_async(actions) before step_wait()")
+        actions, self._actions = self._actions, None  # taken: the next step needs new ones
+        if self.state is None:
+            raise ResetNeededError("the F1VecEnv was never reset: call reset() before step()")
+        if actions is None:
+            raise ResetNeededError(
+                "step_wait() without actions: call step_async(actions) first (or step(actions))"
+            )
         m = self.model
         E, C, L = self.n_races, self.n_cars, len(self.learners)
-        a = np.asarray(self._actions, dtype=np.float64)
+        a = real_array(actions, f"actions of the F1VecEnv (cars {list(self.learners)})")
         if a.shape != (E * L, 4):
             raise EnvArgumentError(f"actions must have shape ({E * L}, 4), got {a.shape}")
         if not np.isfinite(a).all():
@@ -415,4 +441,4 @@ def _put_rows(full: np.ndarray, rows: np.ndarray, part: np.ndarray) -> np.ndarra
     return out
 
 
-__all__ = ["F1VecEnv", "BatchedDriver"]
+__all__ = ["F1VecEnv", "BatchedDriver", "MAX_RACES", "check_n_races"]
