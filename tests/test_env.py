@@ -514,3 +514,66 @@ def test_aec_env_raises_reset_needed_out_of_turn() -> None:
         aec.step(wild)
     aec.reset(seed=1)  # a new race steps again
     aec.step(np.zeros(4, np.float32))
+
+
+def test_numeric_infos_hold_the_dict_infos_content_as_flat_numbers() -> None:
+    from f1_marl.env.numeric_infos import NumericInfos
+
+    kwargs = {"track_limits": "wall", "laps": 2, "action_mode": "physical"}
+    rich, flat = _env(**kwargs), _env(infos="numeric", **kwargs)
+    assert rich.info_layout == "dict" and flat.info_layout == "numeric"
+    drivers = {a: CenterlinePolicy(rich.scenario, a) for a in rich.possible_agents}
+    options = {"start": {"B": {"t": 0.4}}}
+    (_, infos), (_, numbers) = (
+        rich.reset(seed=3, options=options),
+        flat.reset(seed=3, options=options),
+    )
+    keys = flat.numeric_infos.keys
+    assert len(keys) == len(set(keys))
+    while rich.agents:
+        for a, info in infos.items():
+            n = numbers[a]
+            assert tuple(n) == keys  # the same keys, in order, for every agent and step
+            assert all(type(v) in (float, int, bool) for v in n.values())
+            assert [n[f"state_{x}"] for x in STATE_NAMES] == list(info["state"].values())
+            assert (n["s"], n["node"], n["lap"]) == (info["s"], info["node"], info["lap"])
+            assert (n["wake_C_x"], n["wake_C_z"]) == (info["wake"]["C_x"], info["wake"]["C_z"])
+            assert all(n[f"controls_{u}"] == v for u, v in info["controls"].items())
+            assert all(n[f"projection_{k}"] == v for k, v in info["projections"].items())
+            assert n["retired"] == (info["retired"] is not None)
+            assert n["laps_timed"] == len(info["lap_times"])
+            assert [n[f"lap_time_{k + 1}"] for k in range(n["laps_timed"])] == list(
+                info["lap_times"]
+            )
+            for car in rich.possible_agents:
+                assert n[f"gap_racing_{car}"] == (car in info["gaps"])
+                if car in info["gaps"]:
+                    assert (n[f"gap_t_{car}"], n[f"gap_y_{car}"]) == info["gaps"][car]
+            for flag in ("infeasible", "off_track", "wall", "collision", "finished"):
+                assert n[flag] == info[flag]
+        actions = {a: drivers[a](None, infos[a]) for a in rich.agents}
+        *_, infos = rich.step(actions)
+        *_, numbers = flat.step(actions)
+    assert all(
+        n["finished"] and n["laps_timed"] == 2 and n["sectors_timed"] == 6 for n in numbers.values()
+    )
+    assert all(n["lap_time_2"] > 0 for n in numbers.values())
+    with pytest.raises(KeyError, match="'surprise' has no numeric form"):
+        NumericInfos(("A",), 1, 3, False).flatten({"surprise": 1})
+
+
+def test_numeric_infos_in_every_view_and_a_bad_layout_is_named() -> None:
+    from f1_marl.env import SingleCarEnv
+
+    with pytest.raises(
+        EnvArgumentError, match=r"infos must be one of \['dict', 'numeric'\], got 'flat'"
+    ):
+        _env(infos="flat")
+    with pytest.raises(EnvArgumentError, match="infos must be one of"):
+        SingleCarEnv(infos=None, **COARSE)
+    api_test(f1_marl.env(infos="numeric", **COARSE), num_cycles=20)
+    single = SingleCarEnv(infos="numeric", **COARSE)
+    _, info = single.reset(seed=0)
+    assert tuple(info) == single.env.numeric_infos.keys
+    *_, info = single.step(np.zeros(4, np.float32))  # the centerline opponent reads dict infos
+    assert info["node"] == 1 and info["gap_racing_A"] is True

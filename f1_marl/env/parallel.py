@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from f1_marl.env.numeric_infos import INFO_LAYOUTS, NumericInfos
 from f1_marl.env.rules import (
     COLLISIONS,
     REWARDS,
@@ -150,13 +151,19 @@ class F1RacingEnv(ParallelEnv):
     length crosses the line and the sector boundaries), and ``gaps`` ({other racing
     car: (t_gap [s], y_gap [m])}, this car minus the other).
 
+    ``infos="numeric"`` gives the same content as flat, fixed-size numbers per agent
+    (float, int, bool; the same keys for every agent), for libraries that make tensors
+    of the infos (TorchRL, BenchMARL): the keys are in
+    :mod:`f1_marl.env.numeric_infos` (``env.numeric_infos.keys``).
+
     ## Arguments
 
     ``scenario`` (name, path or Scenario; default ``"default"``); ``action_mode``;
     ``laps`` (1; per-lap budgets reset at each line); ``reward``; ``track_limits``;
     ``collisions``; ``max_steps`` (None); ``sectors`` (3); ``preview_m`` (distances
     ahead [m]); ``penalties``; ``clip_actions``; ``tolerances``
-    (``f1_marl.sim.Tolerances``); ``render_mode`` (``"rgb_array"`` or ``"human"``); any
+    (``f1_marl.sim.Tolerances``); ``render_mode`` (``"rgb_array"`` or ``"human"``);
+    ``infos`` (``"dict"``, default, or ``"numeric"``); any
     Scenario field (``track``, ``mesh_n``, ``wake``, ``collision``, ...) as a keyword.
 
     ## Version history
@@ -187,9 +194,11 @@ class F1RacingEnv(ParallelEnv):
         clip_actions: bool = False,
         tolerances: Tolerances | None = None,
         render_mode: str | None = None,
+        infos: str = "dict",
         **scenario_overrides: Any,
     ) -> None:
         check_scenario_keywords(scenario_overrides)
+        check_choice("infos", infos, INFO_LAYOUTS)
         if render_mode is not None:
             check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
         if not isinstance(sectors, int) or sectors < 1:
@@ -225,6 +234,10 @@ class F1RacingEnv(ParallelEnv):
         self._rng = np.random.default_rng()
         self._renderer: Any = None
         self._race: RaceState | None = None
+        self.info_layout = infos
+        self.numeric_infos = NumericInfos(
+            tuple(self.possible_agents), laps, sectors, self.model.override_cars is not None
+        )
 
     # --- PettingZoo API ---------------------------------------------------------------
     def observation_space(self, agent: str):
@@ -487,7 +500,7 @@ class F1RacingEnv(ParallelEnv):
                 stalled=r.stalled,
                 spun=r.spun,
             )
-        return info
+        return info if self.info_layout == "dict" else self.numeric_infos.flatten(info)
 
     def _record_history(self) -> None:
         race = self._race

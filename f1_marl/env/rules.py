@@ -161,10 +161,14 @@ class Rules:
         return reward
 
 
+RETIRE_REASONS = ("stalled", "spun", "off_track", "collision")
+"""Every value of ``infos[agent]["retired"]`` but None, in :func:`retire_reason`'s order."""
+
+
 def retire_reason(stalled: Any, spun: Any, off: Any, ops: Any) -> Any:
     """Why a stopped car's race ended (str, or an array of str): ``"stalled"``,
     ``"spun"``, ``"off_track"`` (``off`` of :meth:`Rules.retirements`), else
-    ``"collision"``."""
+    ``"collision"`` (:data:`RETIRE_REASONS`)."""
     W = ops.where
     return W(stalled, "stalled", W(spun, "spun", W(off, "off_track", "collision")))
 

@@ -14,6 +14,7 @@ call per step for all races) and only the other cars, the ``learners``, are rows
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -75,6 +76,22 @@ def check_n_races(n_races: object) -> int:
             f"memory per race and step), got {n_races!r}"
         )
     return int(n_races)
+
+
+@dataclass(frozen=True)
+class RacesStep:
+    """What one :meth:`F1VecEnv.advance` did, every car of every race (rows ``e *
+    n_cars + i``, or (n_races, n_cars) arrays), before any restart."""
+
+    observations: np.ndarray  # (n_races * n_cars, obs_size) float32, after the step
+    rewards: np.ndarray  # (n_races, n_cars) [s-equivalent], 0 for cars not racing
+    ended: np.ndarray  # (n_races,) bool: the race is over (finish, a car out, max_steps)
+    stopped: np.ndarray  # (n_races, n_cars) bool: the car stopped racing on this step
+    terminated: np.ndarray  # (n_races, n_cars) bool: own stop or finish of an ended race
+    finished: np.ndarray  # (n_races,) bool: the last lap is done
+    retired: np.ndarray | None  # (n_races, n_cars) str, the reason where ``stopped``;
+    # None when no race ended on the step
+    race_time: np.ndarray  # (n_races, n_cars) [s] since the race's start
 
 
 class BatchedDriver(Protocol):
@@ -187,7 +204,8 @@ class F1VecEnv(VecEnv):
         self._steps = np.zeros(self.n_races, dtype=np.int64)
         self._t_start = self.state.t.copy()
         self._wake = wake(self.model, self.state)
-        return self._learner_rows(self._observe(self.state, self._wake, self._E_b_target))
+        self._obs_full = self._observe(self.state, self._wake, self._E_b_target)
+        return self._learner_rows(self._obs_full)
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions (num_envs, 4) for :meth:`step_wait`."""
@@ -196,12 +214,43 @@ class F1VecEnv(VecEnv):
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         """Advance every race by one mesh interval; returns (obs, rewards, dones, infos)."""
         actions, self._actions = self._actions, None  # taken: the next step needs new ones
-        if self.state is None:
-            raise ResetNeededError("the F1VecEnv was never reset: call reset() before step()")
-        if actions is None:
+        if actions is None and self.state is not None:
             raise ResetNeededError(
                 "step_wait() without actions: call step_async(actions) first (or step(actions))"
             )
+        E, C, L = self.n_races, self.n_cars, len(self.learners)
+        out = self.advance(actions)
+        obs = out.observations
+        infos: list[dict[str, Any]] = [{} for _ in range(E * C)]  # learner rows kept below
+        races = np.flatnonzero(out.ended)
+        if races.size:
+            for e in races.tolist():
+                for i in range(C):
+                    k = e * C + i
+                    infos[k] = {
+                        "terminal_observation": obs[k].copy(),
+                        "TimeLimit.truncated": not bool(out.terminated[e, i]),
+                        "retired": str(out.retired[e, i]) if out.stopped[e, i] else None,
+                        "finished": bool(out.finished[e]) and not out.stopped[e, i],
+                        "race_time": float(out.race_time[e, i]),
+                    }
+            self.restart(races)
+            obs = self._obs_full  # a copy: the terminal observations above stay
+        rewards = out.rewards
+        if self._opponents:
+            keep = (np.arange(E)[:, None] * C + self._rows[None, :]).ravel()
+            infos = [infos[k] for k in keep.tolist()]
+            obs, rewards = self._learner_rows(obs), rewards[:, self._rows]
+        dones = np.repeat(out.ended, L)
+        return obs, rewards.ravel().astype(np.float32), dones, infos
+
+    def advance(self, actions: Any) -> RacesStep:
+        """One step of every race with the learners' normalized ``actions`` (num_envs, 4),
+        checked (real, finite), clipped to [-1, 1]; ended races are **not** restarted
+        (:meth:`restart` does that; :meth:`step_wait` calls both, TorchRL's env
+        :class:`~f1_marl.env.torchrl_env.F1TorchRLEnv` one per call)."""
+        if self.state is None:
+            raise ResetNeededError("the F1VecEnv was never reset: call reset() before step()")
         m = self.model
         E, C, L = self.n_races, self.n_cars, len(self.learners)
         a = real_array(actions, f"actions of the F1VecEnv (cars {list(self.learners)})")
@@ -248,44 +297,52 @@ class F1VecEnv(VecEnv):
             ended |= self._steps >= self.max_steps
         self._wake = wake(m, st)
         obs = self._observe(st, self._wake, self._E_b_target, self._override)
-        infos: list[dict[str, Any]] = [{} for _ in range(E * C)]  # learner rows kept below
-        races = np.flatnonzero(ended)
-        if races.size:
-            reasons = retire_reason(rep.stalled, rep.spun, off, NPX)
-            for e in races.tolist():
-                for i in range(C):
-                    k = e * C + i
-                    own_stop = bool(stopped[e, i])
-                    infos[k] = {
-                        "terminal_observation": obs[k].copy(),
-                        "TimeLimit.truncated": not (own_stop or bool(rep.finished[e])),
-                        "retired": str(reasons[e, i]) if own_stop else None,
-                        "finished": bool(rep.finished[e]) and not own_stop,
-                        "race_time": float(st.t[e, i] - self._t_start[e, i]),
-                    }
-            fresh, target = self._starts(races.size)
-            st = put_envs(st, races, fresh)
-            self._E_b_target = self._E_b_target.copy()
-            self._E_b_target[races] = target
-            self._t_start = self._t_start.copy()
-            self._t_start[races] = fresh.t
-            self._steps[races] = 0
-            if self._override is not None:
-                self._override[races] = False
-            w_x, w_z = wake(m, fresh)
-            self._wake = (
-                _put_rows(self._wake[0], races, w_x),
-                _put_rows(self._wake[1], races, w_z),
-            )
-            rows = (races[:, None] * C + np.arange(C)[None, :]).ravel()
-            obs[rows] = self._observe(fresh, (w_x, w_z), target)
         self.state = st
-        if self._opponents:
-            keep = (np.arange(E)[:, None] * C + self._rows[None, :]).ravel()
-            infos = [infos[k] for k in keep.tolist()]
-            obs, rewards = self._learner_rows(obs), rewards[:, self._rows]
-        dones = np.repeat(ended, L)
-        return obs, rewards.ravel().astype(np.float32), dones, infos
+        self._obs_full = obs
+        return RacesStep(
+            observations=obs,
+            rewards=rewards,
+            ended=ended,
+            stopped=stopped,
+            terminated=ended[:, None] & (stopped | rep.finished[:, None]),
+            finished=rep.finished,
+            retired=retire_reason(rep.stalled, rep.spun, off, NPX) if ended.any() else None,
+            race_time=st.t - self._t_start,
+        )
+
+    def restart(self, races: np.ndarray) -> np.ndarray:
+        """Restart ``races`` (indices) with new starts drawn from the scenario's ranges;
+        returns their cars' observations (len(races) * n_cars, obs_size)."""
+        if self.state is None:
+            raise ResetNeededError("the F1VecEnv was never reset: call reset() first")
+        m, C = self.model, self.n_cars
+        races = np.asarray(races, dtype=np.int64)
+        fresh, target = self._starts(races.size)
+        self.state = put_envs(self.state, races, fresh)
+        self._E_b_target = self._E_b_target.copy()
+        self._E_b_target[races] = target
+        self._t_start = self._t_start.copy()
+        self._t_start[races] = fresh.t
+        self._steps[races] = 0
+        if self._override is not None:
+            self._override[races] = False
+        w_x, w_z = wake(m, fresh)
+        self._wake = (
+            _put_rows(self._wake[0], races, w_x),
+            _put_rows(self._wake[1], races, w_z),
+        )
+        obs = self._observe(fresh, (w_x, w_z), target)
+        rows = (races[:, None] * C + np.arange(C)[None, :]).ravel()
+        self._obs_full = self._obs_full.copy()
+        self._obs_full[rows] = obs
+        return obs
+
+    def learner_observations(self) -> np.ndarray:
+        """The learners' latest observations (num_envs, obs_size): after :meth:`advance`
+        the ended races' last ones, after :meth:`restart` the new starts'."""
+        if self.state is None:
+            raise ResetNeededError("the F1VecEnv was never reset: call reset() first")
+        return self._learner_rows(self._obs_full)
 
     def seed(self, seed: int | None = None) -> list[int | None]:
         """Seed the starts of the next :meth:`reset` (``seed`` None or an integer >= 0;
@@ -441,4 +498,4 @@ def _put_rows(full: np.ndarray, rows: np.ndarray, part: np.ndarray) -> np.ndarra
     return out
 
 
-__all__ = ["F1VecEnv", "BatchedDriver", "MAX_RACES", "check_n_races"]
+__all__ = ["F1VecEnv", "BatchedDriver", "RacesStep", "MAX_RACES", "check_n_races"]

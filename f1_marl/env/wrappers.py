@@ -14,8 +14,9 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from f1_marl.env.numeric_infos import INFO_LAYOUTS
 from f1_marl.env.parallel import F1RacingEnv
-from f1_marl.env.rules import SCENARIO_KEYS, check_reset_options, check_seed
+from f1_marl.env.rules import SCENARIO_KEYS, check_choice, check_reset_options, check_seed
 from f1_marl.errors import ResetNeededError
 from f1_marl.ocp.solution import Solution
 from f1_marl.policies import CenterlinePolicy, Policy, ReplayPolicy, start_of
@@ -47,7 +48,8 @@ class SingleCarEnv(gymnasium.Env):
 
     ## Arguments
 
-    ``scenario``, ``agent``, ``opponents``, ``action_mode``, ``render_mode``, and any
+    ``scenario``, ``agent``, ``opponents``, ``action_mode``, ``render_mode``, ``infos``
+    (``"dict"`` or ``"numeric"``, the learner's info as in F1RacingEnv), and any
     keyword of :class:`~f1_marl.env.F1RacingEnv` (``laps``, ``reward``,
     ``track_limits``, ``max_steps``, ``track``, ``mesh_n``, ...).
 
@@ -68,6 +70,8 @@ class SingleCarEnv(gymnasium.Env):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
+        self.info_layout = env_kwargs.pop("infos", "dict")
+        check_choice("infos", self.info_layout, INFO_LAYOUTS)
         solution = opponents if isinstance(opponents, Solution) else None
         if scenario is None:
             scenario = solution.scenario if solution is not None else "default"
@@ -128,7 +132,7 @@ class SingleCarEnv(gymnasium.Env):
         opts = {"start": {**self._start, **fixed}} if self._start or fixed else {}
         self._obs, self._infos = self.env.reset(seed=seed, options=opts)
         self._done = False
-        return self._obs[self.agent], self._infos[self.agent]
+        return self._obs[self.agent], self._own_info(self._infos[self.agent])
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One step of every car: the learner's ``action``, the opponents' policies."""
@@ -145,7 +149,12 @@ class SingleCarEnv(gymnasium.Env):
         self._obs, self._infos = obs, infos
         a = self.agent
         self._done = bool(terms[a]) or bool(truncs[a])
-        return obs[a], float(rewards[a]), bool(terms[a]), bool(truncs[a]), infos[a]
+        return obs[a], float(rewards[a]), bool(terms[a]), bool(truncs[a]), self._own_info(infos[a])
+
+    def _own_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        """The learner's info in the chosen layout (the race keeps dict infos: the
+        opponents' policies read them)."""
+        return info if self.info_layout == "dict" else self.env.numeric_infos.flatten(info)
 
     def render(self) -> np.ndarray | None:
         """The race's frame (see :meth:`F1RacingEnv.render`)."""
