@@ -15,8 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from f1_marl import cli_rl
-from f1_marl.errors import F1MarlError, InvalidParameterError, OutputPathError
-from f1_marl.fileio import check_writable_dir, dumps_strict
+from f1_marl.errors import (
+    F1MarlError,
+    InvalidParameterError,
+    OutputPathError,
+    ScenarioError,
+    SolverError,
+)
+from f1_marl.fileio import check_writable_dir, dumps_strict, file_part, folder_lock, inside
 from f1_marl.games.registry import game_names, solve_game
 from f1_marl.scenario import Scenario, load_scenario, on_preset
 from f1_marl.validation import finite_number, positive_number, whole_number
@@ -36,19 +42,7 @@ def _energy_target(text: str) -> tuple[str, float]:
         ) from None
 
 
-def _checked(check, **limits):
-    """An argparse type: the text as a number (int or float, by ``check``), refused with
-    argparse's message naming the argument unless ``check`` accepts it."""
-    convert = int if check is whole_number else float
-
-    def parse(text: str):
-        try:
-            return check(convert(text), "the value", **limits)
-        except (ValueError, InvalidParameterError) as exc:
-            message = str(exc) if isinstance(exc, InvalidParameterError) else f"got {text!r}"
-            raise argparse.ArgumentTypeError(message) from None
-
-    return parse
+_checked = cli_rl.checked  # argparse types of checked numbers, naming the flag
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -104,6 +98,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     solve.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
     solve.add_argument("--out", default="out", help="output folder (solution .npz and .png)")
+    solve.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a result of the same name already in --out (refused without it)",
+    )
     solve.add_argument("--no-plot", action="store_true", help="do not save a figure")
     solve.add_argument("--quiet", action="store_true", help="no progress output")
     solve.add_argument("--json", action="store_true", help="end with one JSON line")
@@ -114,7 +113,7 @@ def _parser() -> argparse.ArgumentParser:
 
     track = sub.add_parser("track", help="print a track's summary and save its map")
     track.add_argument("name", nargs="?", default="compact", help="track name or path")
-    track.add_argument("--n", type=int, help="mesh size N")
+    track.add_argument("--n", type=_checked(whole_number, minimum=10), help="mesh size N")
     track.add_argument("--out", default="out", help="output folder")
     track.add_argument("--json", action="store_true", help="end with one JSON line")
 
@@ -159,10 +158,33 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     if args.preset:
         scenario = on_preset(scenario, args.preset)
     if args.gap is not None:
-        scenario = scenario.with_gap(args.gap)
+        try:
+            scenario = scenario.with_gap(args.gap)
+        except ScenarioError as exc:
+            raise ScenarioError(f"--gap {args.gap:g}: {exc}") from None
     for car, target in args.energy_target:
-        scenario = scenario.with_car(car, dE_b_target=target)
+        flag = f"--energy-target {car}={target / 1e6:g}"
+        try:
+            spec = scenario.car(car)
+            # the solver starts every car at E_b0: the env's reset range is narrowed to
+            # the starts from which the target is reachable (dropped if there is none)
+            scenario = scenario.with_car(
+                car, dE_b_target=target, E_b0_range=_reachable_range(spec, target)
+            )
+        except ScenarioError as exc:
+            raise ScenarioError(f"{flag}: {exc}") from None
     return scenario
+
+
+def _reachable_range(spec, target: float) -> tuple[float, float] | None:
+    """The part of ``spec``'s reset range ``E_b0_range`` [J] from which a lap can end
+    ``target`` [J] later inside [0, E_b_max]; None when the car has no range or no
+    start of it can."""
+    if spec.E_b0_range is None:
+        return None
+    lo = max(spec.E_b0_range[0], -target, 0.0)
+    hi = min(spec.E_b0_range[1], spec.params.E_b_max - target, spec.params.E_b_max)
+    return (lo, hi) if lo <= hi else None
 
 
 def _say(quiet: bool):
@@ -200,13 +222,13 @@ def _summary(solution, path: Path) -> dict[str, Any]:
 
 
 def _save(solution, out: Path, stem: str, plot: bool, say) -> Path:
-    path = solution.save(out / f"{stem}.npz")
+    path = solution.save(inside(out, f"{stem}.npz"))
     say(f"saved {path}")
     if plot:
         try:
             from f1_marl import plotting
 
-            fig_path = out / f"{stem}.png"
+            fig_path = inside(out, f"{stem}.png")
             if len(solution.cars) > 1:
                 plotting.plot_game(solution, path=fig_path)
             else:
@@ -217,12 +239,24 @@ def _save(solution, out: Path, stem: str, plot: bool, say) -> Path:
     return path
 
 
-def _check_targets(out: Path, stem: str) -> None:
+def _check_targets(out: Path, stem: str, results: list[str], force: bool) -> None:
     """Refuse, before solving, a folder standing where a result file ``stem*.npz`` or
-    ``stem*.png`` is to be written."""
+    ``stem*.png`` is to be written, and (unless ``force``) a finished result: a file
+    of ``results`` (names in ``out``; a name ending in ``*`` a prefix) already there."""
     for entry in out.iterdir():
         if entry.name.startswith(stem) and entry.suffix in (".npz", ".png") and entry.is_dir():
             raise OutputPathError(f"{entry}: is a folder where a result file is to be written")
+    if force:
+        return
+    for name in results:
+        inside(out, name.rstrip("*") or ".")
+        found = sorted(out.glob(name)) if name.endswith("*") else [out / name]
+        for path in found:
+            if path.is_file():
+                raise OutputPathError(
+                    f"{path}: a finished result is already there; pass --force to replace "
+                    "it, or --out another folder"
+                )
 
 
 def _print_result(summary: dict[str, Any], say) -> None:
@@ -242,17 +276,31 @@ def _print_result(summary: dict[str, Any], say) -> None:
 
 
 def cmd_solve(args: argparse.Namespace) -> dict[str, Any]:
-    """Run ``f1-marl solve GAME``; returns the JSON summary."""
+    """Run ``f1-marl solve GAME``; returns the JSON summary. A result file of the same
+    name already in ``--out`` is refused unless ``--force``; one solve per folder at a
+    time (its lock)."""
+    scenario = _scenario(args)
+    out = check_writable_dir(args.out)  # before the solve, not after it
+    with folder_lock(out, f"f1-marl solve {args.game}"):
+        return _solve_into(args, scenario, out)
+
+
+def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict[str, Any]:
+    """The solve of ``cmd_solve``, with ``out``'s lock held."""
     from dataclasses import replace
 
     from f1_marl.games.options import GameOptions
     from f1_marl.ocp.solver import SolverOptions
 
     say = _say(args.quiet)
-    scenario = _scenario(args)
-    out = check_writable_dir(args.out)  # before the solve, not after it
-    stem = f"{args.game}_{Path(scenario.track_name).stem}"
-    _check_targets(out, stem)
+    stem = f"{args.game}_{file_part(Path(scenario.track_name).stem, 'track')}"
+    if args.game == "stackelberg":
+        results = [f"{stem}_{scenario.car(args.leader or scenario.cars[0].name).name}.npz"]
+    elif args.game == "refined":
+        results = [f"{stem}_*.npz"]
+    else:
+        results = [f"{stem}.npz"]
+    _check_targets(out, stem, results, args.force)
     car_opts = SolverOptions(linear_solver=args.linear_solver)
     say(
         f"scenario {scenario.name!r} on {scenario.track_name!r}, N = {scenario.mesh().n}, "
@@ -355,7 +403,7 @@ def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
     try:
         from f1_marl import plotting
 
-        path = out_dir / f"track_{Path(track.name).stem}.png"
+        path = inside(out_dir, f"track_{file_part(Path(track.name).stem, 'track')}.png")
         plotting.plot_track(track, mesh, path=path)
         print(f"saved {path}")
         out["figure"] = str(path)
@@ -396,12 +444,23 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
     return summary
 
 
+def _fail(args: argparse.Namespace, text: str, status: Any, code: int) -> int:
+    """Print an error as one line (and, with --json, the last JSON line); returns the
+    exit code ``code``."""
+    if getattr(args, "json", False):
+        print(dumps_strict({"error": text, "status": status or "error", "converged": False}))
+    print(f"f1-marl: error: {text}", file=sys.stderr)
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``f1-marl``."""
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command == "solve":
         _check_solve_arguments(parser, args)
+    if args.command == "exploit":
+        cli_rl.check_exploit_arguments(parser, args)
     handlers = {"solve": cmd_solve, "replay": cmd_replay, "track": cmd_track,
                 "sweep": cmd_sweep, "train": cli_rl.cmd_train,
                 "evaluate": cli_rl.cmd_evaluate, "exploit": cli_rl.cmd_exploit}
@@ -410,12 +469,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C: stop, record nothing, no traceback
         print("f1-marl: interrupted; the unfinished work was not saved", file=sys.stderr)
         return 130
+    except SolverError as exc:
+        # IPOPT did not converge: exit 2 (README); options IPOPT refused: input, exit 1
+        refused = exc.status == "Invalid_Option"
+        text = str(exc).split("; the last iterate is kept in error.")[0]
+        return _fail(args, text, exc.status, 1 if refused else 2)
     except (F1MarlError, ValueError, FileNotFoundError) as exc:
-        status = getattr(exc, "status", None)
-        if getattr(args, "json", False):
-            print(dumps_strict({"error": str(exc), "status": status, "converged": False}))
-        print(f"f1-marl: error: {exc}", file=sys.stderr)
-        return 1
+        return _fail(args, str(exc), getattr(exc, "status", None), 1)
+    except OSError as exc:  # any other file system error: named, no traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(args, f"{where}{exc.strerror or exc}", "error", 1)
     if getattr(args, "json", False):
         print(dumps_strict(result))
     done = result if isinstance(result, dict) else {}

@@ -15,6 +15,13 @@ new complete one, never a torn one:
   line before the last is an error naming the file and the line.
 * :func:`json_safe` / :func:`dumps_strict` - values made strict JSON (no ``NaN``).
 * :func:`check_writable_dir` - an output folder checked before long work starts.
+* :func:`safe_name` - a name that becomes a file name (car, case, sweep, label), checked
+  once here; :func:`inside` - an output path resolved and asserted under its folder.
+* :func:`folder_lock` - one writer per output folder at a time (``fcntl.flock`` on
+  ``DIR/.f1-marl.lock``, the holder's pid in it).
+* An ``OSError`` while writing (a full disk, errno 28) is an
+  :class:`~f1_marl.errors.OutputPathError` naming the target file; the previous file
+  is kept.
 
 Durability costs an fsync per write (measured on the 2-core sandbox: about 6 ms per
 JSON line, 20 ms of a 24 ms solution save): write results, not per-step logs.
@@ -22,9 +29,12 @@ JSON line, 20 ms of a 24 ms solution save): write results, not per-step logs.
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import math
 import os
+import re
 import secrets
 import tempfile
 import warnings
@@ -33,7 +43,7 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
-from f1_marl.errors import OutputPathError, ResultsFileError
+from f1_marl.errors import InvalidParameterError, OutputPathError, ResultsFileError
 
 __all__ = [
     "append_jsonl",
@@ -42,9 +52,61 @@ __all__ = [
     "atomic_write_text",
     "check_writable_dir",
     "dumps_strict",
+    "file_part",
+    "folder_lock",
+    "inside",
     "json_safe",
     "read_jsonl",
+    "safe_name",
 ]
+
+#: What a name that becomes (part of) a file name may be: a letter or digit, then up
+#: to 127 letters, digits and ``_ . = + -``; never ``..`` (no separators, no parent).
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.=+-]{0,127}")
+LOCK_FILE = ".f1-marl.lock"
+
+
+def safe_name(value: object, field: str) -> str:
+    """``value`` if it is a safe file-name part (:data:`SAFE_NAME`, no ``..``), else an
+    :class:`~f1_marl.errors.InvalidParameterError` naming ``field`` and the value. The
+    one check of every name that becomes a file name (car, sweep case, sweep, label)."""
+    if not isinstance(value, str) or not SAFE_NAME.fullmatch(value) or ".." in value:
+        raise InvalidParameterError(
+            f"{field} = {value!r} cannot name a file: it must start with a letter or digit "
+            "and use only letters, digits and _ . = + - (at most 128 characters, no '..')"
+        )
+    return value
+
+
+def file_part(text: str, default: str = "x") -> str:
+    """``text`` made a safe file-name part (for names the user did not choose as one,
+    e.g. a track file's stem ``My track``: each other character becomes ``_``)."""
+    part = re.sub(r"[^A-Za-z0-9_.=+-]", "_", str(text)).replace("..", "_")[:128]
+    return part if SAFE_NAME.fullmatch(part) else default
+
+
+def inside(folder: str | Path, path: str | Path) -> Path:
+    """``path`` (relative paths are taken in ``folder``), refused with
+    :class:`~f1_marl.errors.OutputPathError` unless it resolves to a place under
+    ``folder`` (symlinks followed): no file is ever written outside the folder named."""
+    folder = Path(folder)
+    target = Path(path) if Path(path).is_absolute() else folder / path
+    root = folder.resolve()
+    where = target.resolve()
+    if where != root and root not in where.parents:
+        raise OutputPathError(
+            f"{target}: resolves to {where}, outside the output folder {folder}; refused"
+        )
+    return target
+
+
+def _write_failed(path: Path, exc: OSError) -> OutputPathError:
+    """The error of an OSError raised while ``path`` was written."""
+    why = exc.strerror or str(exc)
+    if exc.errno == errno.ENOSPC:
+        why = "no space left on the device"
+    return OutputPathError(f"{path}: could not be written ({why}); the previous file, if "
+                           "any, is kept")
 
 
 def _default_mode() -> int:
@@ -100,17 +162,29 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             tmp.unlink()
         raise
     try:
-        yield tmp
+        try:
+            yield tmp
+        except OutputPathError:
+            raise
+        except OSError as exc:  # the writer's: a full disk, an I/O error
+            if _caused_by_interrupt(exc):
+                raise
+            raise _write_failed(path, exc) from None
         if not tmp.is_file():
             raise FileNotFoundError(f"{tmp}: the writer did not create the temporary file")
-        mode = (path.stat().st_mode & 0o7777) if path.exists() else _default_mode()
-        os.chmod(tmp, mode)
-        fd = os.open(tmp, os.O_RDONLY)
         try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
+            mode = (path.stat().st_mode & 0o7777) if path.exists() else _default_mode()
+            os.chmod(tmp, mode)
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(tmp, path)
+        except OutputPathError:
+            raise
+        except OSError as exc:
+            raise _write_failed(path, exc) from None
     except BaseException as exc:
         with suppress(OSError):
             tmp.unlink()
@@ -219,6 +293,10 @@ def append_jsonl(path: str | Path, obj: Any) -> None:
             written = os.write(fd, view)
             view = view[written:]
         os.fsync(fd)
+    except OSError as exc:  # a full disk: a torn line is removed by the next append
+        raise OutputPathError(
+            str(_write_failed(path, exc)).replace("be written", "append a record to it")
+        ) from None
     finally:
         os.close(fd)
 
@@ -304,3 +382,34 @@ def check_writable_dir(folder: str | Path) -> Path:
             f"output folder {folder}: a file cannot be created in it ({exc.strerror or exc})"
         ) from None
     return folder
+
+
+@contextmanager
+def folder_lock(folder: str | Path, what: str) -> Iterator[Path]:
+    """Hold ``folder``'s lock (``fcntl.flock`` on ``folder/.f1-marl.lock``) while the
+    block runs: one writer (a solve, a sweep, a training run) per output folder at a
+    time. A second one gets an :class:`~f1_marl.errors.OutputPathError` at once naming
+    the folder and the holder (its pid and command); the lock goes with the process,
+    so a killed holder leaves nothing to clean up. ``what`` says who holds it."""
+    folder = Path(folder)
+    lock = folder / LOCK_FILE
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise OutputPathError(f"{lock}: the folder's lock cannot be opened "
+                              f"({exc.strerror or exc})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "unknown"
+            raise OutputPathError(
+                f"output folder {folder}: in use by another f1-marl run (pid {holder}); "
+                "wait for it to finish or use another --out"
+            ) from None
+        with suppress(OSError):
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()} ({what})\n".encode(), 0)
+        yield folder
+    finally:
+        os.close(fd)  # releases the lock

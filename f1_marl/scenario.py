@@ -44,6 +44,7 @@ from typing import Any
 
 from f1_marl._paths import data_dir
 from f1_marl.errors import InvalidParameterError, ScenarioError
+from f1_marl.fileio import safe_name
 from f1_marl.physics.aero_modes import check_straight_zones
 from f1_marl.vehicle import DEFAULT_PRESET, VehicleParams, load_vehicle, vehicle_from_dict
 
@@ -159,6 +160,16 @@ class Scenario:
         same race with the names swapped, down to the times (the model is invariant to
         a common time shift, but IPOPT's path is not, docs/games.md)."""
         gap = _number(gap, f"{self.source}: gap [s]")
+        spread = abs(gap) * (len(self.cars) - 1)
+        if spread > 0:
+            bound = MAX_GAP_LAP_SHARE * self.track().length / LAP_SPEED_BOUND
+            if spread > bound:
+                raise ScenarioError(
+                    f"{self.source}: gap {gap:g} s spreads the {len(self.cars)} cars over "
+                    f"{spread:g} s, more than a lap can hold: at most {bound:.3g} s in all "
+                    f"({MAX_GAP_LAP_SHARE:g} of the fastest conceivable lap, "
+                    f"{self.track().length:.0f} m at {LAP_SPEED_BOUND:g} m/s)"
+                )
         first = self.cars[0].t_init
         earliest = min(0.0, (len(self.cars) - 1) * gap)
         out = self
@@ -166,6 +177,11 @@ class Scenario:
             out = out.with_car(car.name, t_init=first + i * gap - earliest)
         return out
 
+
+#: A start gap is refused when the cars' spread exceeds this share of the fastest
+#: conceivable lap (the lap length at :data:`LAP_SPEED_BOUND`): no lap can hold it
+MAX_GAP_LAP_SHARE = 0.5
+LAP_SPEED_BOUND = 100.0  # m/s (360 km/h as the lap's mean speed: above any real lap)
 
 #: Vehicle fields a scenario sets for its cars (start and target), kept by :func:`on_preset`.
 SCENARIO_VEHICLE_FIELDS = ("E_b0", "dE_b_target")
@@ -216,6 +232,7 @@ def _parse_car(raw: Any, index: int, source: str) -> CarSpec:
     name = raw.get("name", "ABCDEFGHIJ"[index] if index < 10 else f"car{index}")
     if not isinstance(name, str) or not name:
         raise ScenarioError(f"{where}: field 'name' must be a non-empty string")
+    _car_name(name, where)
     preset = raw.get("preset", DEFAULT_PRESET)
     overrides = {k: v for k, v in raw.items() if k not in _CAR_KEYS}
     try:
@@ -234,6 +251,15 @@ def _parse_car(raw: Any, index: int, source: str) -> CarSpec:
     spec = CarSpec(name=name, params=params, **kwargs)
     _check_battery_range(spec, f"{where} ({name})")
     return spec
+
+
+def _car_name(name: Any, where: str) -> str:
+    """A car's name, refused unless it is a safe file-name part (it names result files:
+    ``stackelberg_compact_B.npz``), :func:`f1_marl.fileio.safe_name`."""
+    try:
+        return safe_name(name, "field 'name'")
+    except InvalidParameterError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
 
 
 def _check_battery_range(spec: CarSpec, where: str) -> None:
@@ -428,7 +454,7 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         ranges = {k: tuple(entry[k]) if entry.get(k) is not None else None for k in _RANGE_FIELDS}
         cars.append(
             CarSpec(
-                name=entry["name"],
+                name=_car_name(entry["name"], f"{source}: car"),
                 params=vehicle_from_dict(entry["params"], source=f"{source}: {entry['name']}"),
                 t_init=entry["t_init"],
                 y_init=entry["y_init"],
