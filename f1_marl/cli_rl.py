@@ -7,8 +7,40 @@ learned policy, an RL best response).
 from __future__ import annotations
 
 import argparse
+import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from f1_marl.errors import InvalidParameterError
+from f1_marl.validation import whole_number
+
+
+def checked(check: Callable[..., Any], **limits: Any) -> Callable[[str], Any]:
+    """An argparse type: the text as a number (int for :func:`whole_number`, else
+    float), refused with argparse's usage error naming the flag unless ``check``
+    accepts it."""
+    convert = int if check is whole_number else float
+
+    def parse(text: str) -> Any:
+        try:
+            return check(convert(text), "the value", **limits)
+        except (ValueError, InvalidParameterError) as exc:
+            message = str(exc) if isinstance(exc, InvalidParameterError) else f"got {text!r}"
+            raise argparse.ArgumentTypeError(message) from None
+
+    return parse
+
+
+def _wall(text: str) -> float:
+    """--max-wall-s: a number of seconds > 0 (inf allowed: no budget)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"wants seconds > 0, got {text!r}") from None
+    if math.isnan(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"wants seconds > 0, got {text!r}")
+    return value
 
 
 def _policy(text: str) -> tuple[str, str]:
@@ -26,9 +58,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     train.add_argument("config", help="training config (e.g. baselines/configs/ppo-selfplay.toml)")
     train.add_argument("--out", required=True, help="output folder (the saved model folder)")
     train.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint")
-    train.add_argument("--steps", type=int, help="total env-steps (overrides the config)")
-    train.add_argument("--max-wall-s", type=float, help="wall-time budget [s] (overrides)")
-    train.add_argument("--seed", type=int, help="seed (overrides the config)")
+    train.add_argument("--force", action="store_true",
+                       help="clear the run already in OUT (its model, checkpoint, logs) first")
+    train.add_argument("--steps", type=checked(whole_number, minimum=1),
+                       help="total env-steps (overrides the config)")
+    train.add_argument("--max-wall-s", type=_wall, help="wall-time budget [s] (overrides)")
+    train.add_argument("--seed", type=checked(whole_number), help="seed (overrides the config)")
     train.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
                        help="stable-baselines3, or RLlib on Ray (extra 'distributed')")
     train.add_argument("--address", help="rllib: Ray cluster address (default: a local one)")
@@ -54,21 +89,40 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
             default="default",
             help="scenario name or TOML path, or a model folder (its training scenario)",
         )
-        p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+        p.add_argument("--seed", type=checked(whole_number), default=0,
+                       help="seed of the first episode")
         p.add_argument("--quiet", action="store_true", help="no progress output")
         p.add_argument("--json", action="store_true", help="end with one JSON line")
         if name == "evaluate":
-            p.add_argument("--episodes", type=int, default=10, help="episodes K")
+            p.add_argument("--episodes", type=checked(whole_number, minimum=1), default=10,
+                           help="episodes K")
             p.add_argument(
                 "--no-reference", action="store_true", help="skip the Nash / solo reference laps"
             )
         else:
             p.add_argument("--car", required=True, help="the car whose policy is exploited")
             p.add_argument("--method", choices=("nlp", "rl"), default="nlp")
-            p.add_argument("--steps", type=int, default=200_000, help="rl: env-steps per seed")
-            p.add_argument("--seeds", type=int, default=3, help="rl: number of seeds")
-            p.add_argument("--races", type=int, default=16, help="rl: races of the training env")
+            p.add_argument("--steps", type=checked(whole_number, minimum=1),
+                           help=f"rl: env-steps per seed (default {RL_DEFAULTS['steps']})")
+            p.add_argument("--seeds", type=checked(whole_number, minimum=1),
+                           help=f"rl: number of seeds, >= 1 (default {RL_DEFAULTS['seeds']})")
+            p.add_argument("--races", type=checked(whole_number, minimum=1),
+                           help=f"rl: races of the training env (default {RL_DEFAULTS['races']})")
             p.add_argument("--out", help="rl: folder for the best responses")
+
+
+#: defaults of the options of ``exploit --method rl`` (refused with --method nlp)
+RL_DEFAULTS = {"steps": 200_000, "seeds": 3, "races": 16, "out": None}
+
+
+def check_exploit_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse (usage error, exit 2) an ``exploit`` option its method ignores; fill the
+    rl options' defaults."""
+    for name, default in RL_DEFAULTS.items():
+        value = getattr(args, name)
+        if value is not None and args.method != "rl":
+            parser.error(f"argument --{name}: only for --method rl, not for {args.method!r}")
+        setattr(args, name, default if value is None else value)
 
 
 def _drivers(args: argparse.Namespace, say):
@@ -108,7 +162,16 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
         if v is not None
     }
     if changes:
-        cfg = cfg.replace(**changes)
+        from f1_marl.rl.config import ConfigError
+
+        try:
+            cfg = cfg.replace(**changes)
+        except ConfigError as exc:
+            flags = {"total_steps": "--steps", "max_wall_s": "--max-wall-s", "seed": "--seed"}
+            text = str(exc).replace("<replace>: ", "")
+            for field, flag in flags.items():
+                text = text.replace(f"train.{field}", f"{flag} (train.{field})")
+            raise ConfigError(f"{args.config}: {text}") from None
     from f1_marl.cli import _say  # the command line's progress printer
     from f1_marl.rl.train import train
 
@@ -118,7 +181,7 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
 
         return train_rllib(cfg, settings, Path(args.out), resume=args.resume,
                            address=args.address, progress=say)
-    summary = train(cfg, Path(args.out), resume=args.resume, progress=say)
+    summary = train(cfg, Path(args.out), resume=args.resume, force=args.force, progress=say)
     return summary
 
 

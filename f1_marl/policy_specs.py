@@ -122,7 +122,34 @@ def resolve(spec: str, car: str, scenario: Scenario, *, progress: Progress | Non
         from f1_marl.distributed.rllib_policy import RLlibPolicy
 
         return Driver(spec, car, RLlibPolicy(folder, car))
-    return Driver(spec, car, LearnedPolicy(folder, kind))
+    policy = LearnedPolicy(folder, kind)
+    check_model_fits(spec, folder, scenario)
+    return Driver(spec, car, policy)
+
+
+def check_model_fits(spec: str, folder: Path, scenario: Scenario) -> None:
+    """A model folder's training scenario against the one it is to drive in: another
+    number of cars (another observation size) is a PolicySpecError; another track a
+    warning naming both (the model drives, but was never trained there)."""
+    import warnings
+
+    from f1_marl.rl.saved import read_scenario
+
+    trained = read_scenario(folder)
+    if len(trained.cars) != len(scenario.cars):
+        raise PolicySpecError(
+            f"policy spec {spec!r}: the model was trained for {len(trained.cars)} car(s) "
+            f"({', '.join(trained.car_names)}; its observations are sized for them), the "
+            f"scenario {scenario.name!r} has {len(scenario.cars)} "
+            f"({', '.join(scenario.car_names)})"
+        )
+    if Path(trained.track_name).stem != Path(scenario.track_name).stem:
+        warnings.warn(
+            f"policy spec {spec!r}: the model was trained on track {trained.track_name!r}, "
+            f"it now drives on {scenario.track_name!r} (expect retirements)",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def resolve_all(

@@ -124,7 +124,88 @@ def check_config(cfg: TrainConfig, source: str) -> TrainConfig:
             f"{source}: [{cfg.algo}] has unknown key(s) {unknown}; known: "
             f"{sorted(set(base) | _EXTRA_HYPER[cfg.algo])}"
         )
+    for key, value in cfg.hyper.items():
+        _check_hyper(cfg.algo, key, value, source)
+    for name in ("learners", "opponents"):
+        for car in getattr(cfg, name):
+            if not isinstance(car, str) or not car:
+                raise ConfigError(f"{source}: train.{name}: a car name must be a non-empty "
+                                  f"string, got {car!r}")
     return cfg
+
+
+#: [ppo]/[sac] value rules: (kind, low, low included, high, high included); kind
+#: "int", "float" (finite), "bool", "arch" (non-empty list of integers >= 1), or
+#: "auto" (SAC: "auto", "auto_X" or a float in the range)
+_HYPER_RULES: dict[str, dict[str, tuple[str, float, bool, float, bool]]] = {
+    "ppo": {
+        "learning_rate": ("float", 0.0, False, 1.0, True),
+        "n_steps": ("int", 1, True, 1e7, True),
+        "batch_size": ("int", 2, True, 1e8, True),  # SB3 normalizes advantages over it
+        "n_epochs": ("int", 1, True, 1e4, True),
+        "gamma": ("float", 0.0, False, 1.0, True),
+        "gae_lambda": ("float", 0.0, True, 1.0, True),
+        "clip_range": ("float", 0.0, False, math.inf, False),
+        "ent_coef": ("float", 0.0, True, math.inf, False),
+        "vf_coef": ("float", 0.0, True, math.inf, False),
+        "max_grad_norm": ("float", 0.0, False, math.inf, False),
+        "target_kl": ("float", 0.0, False, math.inf, False),
+        "normalize_advantage": ("bool", 0, True, 0, True),
+        "net_arch": ("arch", 1, True, 1e5, True),
+        "log_std_init": ("float", -20.0, True, 5.0, True),
+    },
+    "sac": {
+        "learning_rate": ("float", 0.0, False, 1.0, True),
+        "buffer_size": ("int", 1, True, 1e9, True),
+        "batch_size": ("int", 1, True, 1e8, True),
+        "gamma": ("float", 0.0, False, 1.0, True),
+        "tau": ("float", 0.0, False, 1.0, True),
+        "train_freq": ("int", 1, True, 1e9, True),
+        "gradient_steps": ("int", 1, True, 1e6, True),
+        "learning_starts": ("int", 0, True, 1e12, True),
+        "ent_coef": ("auto", 0.0, False, math.inf, False),
+        "target_entropy": ("auto", -math.inf, False, math.inf, False),
+        "use_sde": ("bool", 0, True, 0, True),
+        "net_arch": ("arch", 1, True, 1e5, True),
+    },
+}
+
+
+def _check_hyper(algo: str, key: str, value: Any, source: str) -> None:
+    """One [ppo]/[sac] value against :data:`_HYPER_RULES` (ConfigError naming the table,
+    field, value and rule), before SB3 sees it."""
+    kind, lo, lo_in, hi, hi_in = _HYPER_RULES[algo][key]
+    where = f"{source}: [{algo}] {key} = {value!r}"
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: must be true or false")
+        return
+    if kind == "auto" and isinstance(value, str):
+        rest = value[len("auto_"):] if value.startswith("auto_") else None
+        try:
+            ok = value == "auto" or (key == "ent_coef" and rest is not None and float(rest) > 0)
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ConfigError(f"{where}: must be \"auto\"" + (
+                ", \"auto_X\" (X > 0)" if key == "ent_coef" else "") + " or a number")
+        return
+    if kind == "arch":
+        if (not isinstance(value, list) or not value
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+                or not all(lo <= v <= hi for v in value)):
+            raise ConfigError(f"{where}: must be a non-empty list of layer widths "
+                              f"(integers from {lo:g} to {hi:g})")
+        return
+    want_int = kind == "int"
+    is_num = isinstance(value, int | float) and not isinstance(value, bool)
+    if not is_num or (want_int and not isinstance(value, int)) or not math.isfinite(value):
+        raise ConfigError(f"{where}: must be {'an integer' if want_int else 'a finite number'}")
+    low_ok = value >= lo if lo_in else value > lo
+    high_ok = value <= hi if hi_in else value < hi
+    if not (low_ok and high_ok):
+        rng = ("[" if lo_in else "(") + f"{lo:g}, {hi:g}" + ("]" if hi_in else ")")
+        raise ConfigError(f"{where}: must lie in {rng}")
 
 
 _EXTRA_HYPER = {

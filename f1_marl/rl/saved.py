@@ -77,14 +77,37 @@ def save_folder(
     return folder
 
 
+def read_json(path: str | Path) -> Any:
+    """The JSON content of ``path`` (a model folder's meta.json or scenario.json, a
+    checkpoint's state.json); a torn or unreadable file is a ModelFolderError naming
+    it."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_bytes())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ModelFolderError(f"{path}: not valid JSON ({exc}); the file is torn or "
+                               "damaged: remove the folder or train again") from None
+    except OSError as exc:
+        raise ModelFolderError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
 def read_meta(folder: str | Path) -> dict[str, Any]:
-    """The folder's meta.json."""
-    return json.loads(_need(Path(folder), META_FILE).read_text())
+    """The folder's meta.json (ModelFolderError naming it when it is not a JSON object)."""
+    path = _need(Path(folder), META_FILE)
+    meta = read_json(path)
+    if not isinstance(meta, dict):
+        raise ModelFolderError(f"{path}: not a JSON object (a model folder's meta.json)")
+    return meta
 
 
 def read_scenario(folder: str | Path) -> Scenario:
     """The scenario the model was trained on."""
-    return scenario_from_dict(json.loads(_need(Path(folder), SCENARIO_FILE).read_text()))
+    path = _need(Path(folder), SCENARIO_FILE)
+    data = read_json(path)
+    try:
+        return scenario_from_dict(data)
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ModelFolderError(f"{path}: not a scenario file (missing or bad {exc})") from None
 
 
 def read_config(folder: str | Path) -> TrainConfig:
@@ -151,6 +174,13 @@ class LearnedPolicy:
         """The env's normalized actions (n, 4) for raw observations (n, obs_size)."""
         from f1_marl.rl.actions import to_env_actions
 
+        obs = np.asarray(obs)
+        if obs.ndim != 2 or obs.shape[1] != self._mean.shape[0]:
+            raise ModelFolderError(
+                f"{self.folder}: the model takes observations of {self._mean.shape[0]} values "
+                f"(its training scenario: {SCENARIO_FILE}), got shape {obs.shape}: a "
+                "scenario with another number of cars or other rules"
+            )
         action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
         return to_env_actions(action, self.action_map, obs, self.line)
 
@@ -166,7 +196,31 @@ def load_model(folder: str | Path, algo: str, env: Any = None) -> Any:
     cls = {"ppo": PPO, "sac": SAC}.get(algo)
     if cls is None:
         raise ModelFolderError(f"{folder}: unknown algorithm {algo!r}")
-    return cls.load(_need(Path(folder), MODEL_FILE), env=env, device="cpu")
+    path = _need(Path(folder), MODEL_FILE)
+    _check_model_zip(path)
+    try:
+        return cls.load(path, env=env, device="cpu")
+    except ValueError as exc:  # SB3: spaces of the env and the model differ
+        raise ModelFolderError(f"{path}: cannot drive this env ({exc})") from None
+    except (KeyError, EOFError, RuntimeError, OSError) as exc:
+        raise ModelFolderError(f"{path}: damaged SB3 model file ({type(exc).__name__}: "
+                               f"{exc})") from None
+
+
+def _check_model_zip(path: Path) -> None:
+    """``path`` is an SB3 model archive: a zip holding ``data`` and ``policy.pth``
+    (ModelFolderError naming the file and what is missing)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise ModelFolderError(f"{path}: not a readable SB3 model archive ({exc})") from None
+    missing = sorted({"data", "policy.pth"} - names)
+    if missing:
+        raise ModelFolderError(f"{path}: not a complete SB3 model archive (no "
+                               f"{', '.join(missing)} in it)")
 
 
 def _need(folder: Path, name: str) -> Path:

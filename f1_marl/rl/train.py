@@ -14,10 +14,12 @@ count and wall-time budget.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib.util
 import io
 import json
 import math
+import shutil
 import signal
 import threading
 import time
@@ -34,7 +36,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNorma
 
 from f1_marl.env.vec_env import F1VecEnv
 from f1_marl.errors import OutputPathError
-from f1_marl.fileio import atomic_path, atomic_write_text
+from f1_marl.fileio import atomic_path, atomic_write_text, folder_lock
 from f1_marl.rl.actions import (
     LAW_MAPS,
     LINE_LOOKAHEAD_M,
@@ -43,12 +45,17 @@ from f1_marl.rl.actions import (
     racing_settings,
     to_env_actions,
 )
-from f1_marl.rl.config import TrainConfig
+from f1_marl.rl.config import ConfigError, TrainConfig, config_to_toml, load_config
 from f1_marl.rl.saved import (
+    CONFIG_FILE,
+    META_FILE,
     MODEL_FILE,
+    NORM_FILE,
+    SCENARIO_FILE,
     VECNORM_FILE,
     ModelFolderError,
     load_model,
+    read_json,
     save_folder,
 )
 from f1_marl.rl.vec_eval import evaluate_vec
@@ -109,16 +116,100 @@ class TimedVecEnv(VecEnvWrapper):
         return out
 
 
-def prepare_run_folder(out: Path, resume: bool) -> Path:
-    """Create the run folder ``out`` (refused when it is a file, or when ``resume`` has
-    no checkpoint to resume); returns its checkpoint folder."""
+#: config fields a resumed run may change: its budget (and the torch threads)
+BUDGET_FIELDS = ("total_steps", "max_wall_s", "torch_threads")
+#: what a run writes into its folder (``force`` clears exactly these, nothing else)
+RUN_FILES = (CHECKPOINT, "eval.csv", "learning_curve.png", MODEL_FILE, VECNORM_FILE,
+             NORM_FILE, SCENARIO_FILE, CONFIG_FILE, META_FILE)
+
+
+def _run_held(out: Path) -> list[str]:
+    """What of a training run ``out`` holds (a checkpoint, a saved model)."""
+    held = [f"{CHECKPOINT}/{STATE_FILE}"] if (out / CHECKPOINT / STATE_FILE).is_file() else []
+    return held + [name for name in (MODEL_FILE, META_FILE) if (out / name).exists()]
+
+
+def prepare_run_folder(out: Path, resume: bool, force: bool = False) -> Path:
+    """Create the run folder ``out``; returns its checkpoint folder. Refused: ``out`` a
+    file; ``resume`` without a checkpoint to resume; a folder holding a run (its
+    checkpoint or model) without ``resume`` (a finished run is never overwritten) -
+    unless ``force``, which first removes the run's files (:data:`RUN_FILES`, logs)."""
     if out.exists() and not out.is_dir():
         raise OutputPathError(f"{out}: exists and is not a folder")
+    if resume and force:
+        raise OutputPathError(f"{out}: --resume continues the run there, --force clears it: "
+                              "not both")
     ckpt = out / CHECKPOINT
     if resume and not (ckpt / STATE_FILE).is_file():
         raise ModelFolderError(f"{out}: nothing to resume (no {CHECKPOINT}/{STATE_FILE})")
+    held = _run_held(out) if out.is_dir() else []
+    if held and not resume:
+        if not force:
+            raise OutputPathError(
+                f"{out}: holds a training run ({', '.join(held)}); pass --resume to continue "
+                "it, --force to clear it and start again, or --out another folder"
+            )
+        clear_run(out)
     out.mkdir(parents=True, exist_ok=True)
     return ckpt
+
+
+def clear_run(out: Path) -> None:
+    """Remove the files of a training run from ``out`` (:data:`RUN_FILES` and the logs
+    ``log``, ``log_*``); other files in the folder are left alone."""
+    for entry in [*(out / name for name in RUN_FILES), *out.glob("log"), *out.glob("log_*")]:
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        elif entry.exists() or entry.is_symlink():
+            entry.unlink()
+
+
+def check_resume_config(cfg: TrainConfig, out: Path) -> None:
+    """Refuse (ConfigError naming each field, the run's value and the new one) a resume
+    whose config changes the model or the run: anything but :data:`BUDGET_FIELDS`."""
+    saved = out / CHECKPOINT / CONFIG_FILE
+    if not saved.is_file():
+        saved = out / CONFIG_FILE
+    if not saved.is_file():
+        return  # a checkpoint written before configs were kept with it
+    old = load_config(saved)
+    differ = []
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in BUDGET_FIELDS or f.name == "hyper":
+            continue
+        a, b = getattr(old, f.name), getattr(cfg, f.name)
+        if a != b:
+            differ.append(f"train.{f.name}: {a!r} -> {b!r}")
+    old_kw, new_kw = old.algo_kwargs(), cfg.algo_kwargs()
+    for key in sorted(set(old_kw) | set(new_kw)):
+        if old_kw.get(key) != new_kw.get(key):
+            differ.append(f"[{cfg.algo}] {key}: {old_kw.get(key)!r} -> {new_kw.get(key)!r}")
+    if differ:
+        raise ConfigError(
+            f"{out}: --resume with a config that changes the run ({'; '.join(differ)}); "
+            f"only {', '.join(BUDGET_FIELDS)} may change (the run's config: {saved}); "
+            "use the run's config, or --out another folder"
+        )
+
+
+def check_cars(cfg: TrainConfig, scenario: Scenario) -> None:
+    """Refuse learner or opponent cars the scenario does not have (ConfigError naming
+    the field, the value and the scenario's cars)."""
+    cars = list(scenario.car_names)
+    for name, given in (("learners", list(cfg.learners)), ("opponents", list(cfg.opponents))):
+        unknown = [c for c in given if c not in cars]
+        if unknown:
+            raise ConfigError(
+                f"train.{name} = {given!r}: no car {', '.join(map(repr, unknown))} in the "
+                f"scenario {scenario.name!r}; its cars: {cars}"
+            )
+    if cfg.learners and set(cfg.learners) | set(cfg.opponents) != set(cars):
+        rest = sorted(set(cars) - set(cfg.learners) - set(cfg.opponents))
+        raise ConfigError(
+            f"train.learners = {list(cfg.learners)!r}: car(s) {rest} of the scenario "
+            f"{scenario.name!r} would have no driver; list them in train.learners or give "
+            "them an [opponents] spec"
+        )
 
 
 def train(
@@ -126,24 +217,48 @@ def train(
     out: str | Path,
     *,
     resume: bool = False,
+    force: bool = False,
     progress: Progress | None = print,
     progress_every_s: float = 15.0,
     scenario: Scenario | None = None,
 ) -> dict[str, Any]:
     """Train as ``cfg`` says into the folder ``out`` (see the module docstring); Ctrl-C
-    stops cleanly (checkpoint and model folder saved); ``scenario`` replaces the
-    config's (e.g. one built in memory; it is saved with the model). Returns a summary: ``out``,
-    ``steps``, ``wall_s``, ``steps_per_s``, ``sim_share`` (of the wall time spent in the
-    simulator's VecEnv), ``interrupted``, ``eval`` (the last evaluation)."""
+    stops cleanly (checkpoint and model folder saved). A folder holding a run is
+    refused unless ``resume`` (whose config may change only :data:`BUDGET_FIELDS`) or
+    ``force`` (the old run cleared first); one run per folder at a time (its lock).
+    ``scenario`` replaces the config's (e.g. one built in memory; it is saved with the
+    model). Returns a summary: ``out``, ``steps``, ``wall_s``, ``steps_per_s``,
+    ``sim_share`` (of the wall time spent in the simulator's VecEnv), ``interrupted``,
+    ``eval`` (the last evaluation)."""
     out = Path(out)
-    ckpt = prepare_run_folder(out, resume)
+    scenario = scenario or train_scenario(cfg)
+    check_cars(cfg, scenario)
+    if out.exists() and not out.is_dir():
+        raise OutputPathError(f"{out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, f"f1-marl train, {cfg.algo}"):
+        if resume and not force:
+            check_resume_config(cfg, out)
+        ckpt = prepare_run_folder(out, resume, force)
+        return _train(cfg, out, ckpt, resume, progress, progress_every_s, scenario)
+
+
+def _train(
+    cfg: TrainConfig,
+    out: Path,
+    ckpt: Path,
+    resume: bool,
+    progress: Progress | None,
+    progress_every_s: float,
+    scenario: Scenario,
+) -> dict[str, Any]:
+    """The run of :func:`train`, with the folder's lock held."""
     torch.set_num_threads(cfg.torch_threads)
     say = progress or (lambda text: None)
-    scenario = scenario or train_scenario(cfg)
     kwargs = cfg.algo_kwargs()
     state = {"steps": 0, "wall_s": 0.0, "sim_s": 0.0, "segments": 0}
     if resume:
-        state = json.loads((ckpt / STATE_FILE).read_text())
+        state = read_json(ckpt / STATE_FILE)
     # a resumed segment draws other starts than the first one
     env_seed = cfg.seed + 1000 * state["segments"]
     timed = TimedVecEnv(make_vec_env(cfg, scenario, cfg.n_races, env_seed))
@@ -162,6 +277,7 @@ def train(
     model.set_logger(configure(str(log_dir), formats))
     callback = _RunCallback(cfg, scenario, out, venv, timed, state, say, progress_every_s)
     callback.line = line
+    callback.init_callback(model)  # a resume with no steps left still checkpoints and saves
     interrupted = False
     previous = _stop_on_sigterm()
     try:
@@ -341,6 +457,7 @@ class _RunCallback(BaseCallback):
             self.model.save(tmp)
         with atomic_path(ckpt / VECNORM_FILE) as tmp:
             self.venv.save(str(tmp))
+        atomic_write_text(ckpt / CONFIG_FILE, config_to_toml(self.cfg))  # resume checks it
         state = dict(self.state, segments=self.state["segments"] + 1)
         atomic_write_text(ckpt / STATE_FILE, json.dumps(state))  # last: the commit
 
