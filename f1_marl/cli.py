@@ -420,7 +420,7 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     say = _say(args.quiet)
-    spec = load_sweep(args.spec)
+    spec = load_sweep(args.spec, progress=say)
     try:
         if args.engine == "ray":
             from f1_marl.distributed.sweep import run_sweep_ray

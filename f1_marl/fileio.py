@@ -56,8 +56,10 @@ __all__ = [
     "folder_lock",
     "inside",
     "json_safe",
+    "read_json",
     "read_jsonl",
     "safe_name",
+    "why_not_a_file",
 ]
 
 #: What a name that becomes (part of) a file name may be: a letter or digit, then up
@@ -83,6 +85,38 @@ def file_part(text: str, default: str = "x") -> str:
     e.g. a track file's stem ``My track``: each other character becomes ``_``)."""
     part = re.sub(r"[^A-Za-z0-9_.=+-]", "_", str(text)).replace("..", "_")[:128]
     return part if SAFE_NAME.fullmatch(part) else default
+
+
+def read_json(path: str | Path, error: type[Exception] = ResultsFileError) -> Any:
+    """The JSON content of the file ``path``; a torn, damaged or unreadable file raises
+    ``error`` naming it (never a bare JSONDecodeError)."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_bytes())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: not valid JSON ({exc}); the file is torn or damaged") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
+def why_not_a_file(path: str | Path) -> str:
+    """Why ``path`` cannot be read as a file, for a message: "does not exist", "is a
+    symlink loop", "is a broken symlink (to ...)", "is a folder", "is not a regular
+    file", or "cannot be reached (...)"."""
+    path = Path(path)
+    try:
+        path.stat()
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "is a symlink loop"
+        if path.is_symlink():
+            return f"is a broken symlink (to {os.readlink(path)})"
+        if exc.errno == errno.ENOENT:
+            return "does not exist"
+        return f"cannot be reached ({exc.strerror or exc})"
+    if path.is_dir():
+        return "is a folder"
+    return "exists" if path.is_file() else "is not a regular file"
 
 
 def inside(folder: str | Path, path: str | Path) -> Path:

@@ -214,3 +214,136 @@ def test_ipopt_not_converging_exits_2_with_a_cli_message(tmp_path, capsys, monke
     assert code == 2
     assert "IPOPT did not converge" in captured.err and "error.result" not in captured.err
     assert _last_json(captured.out)["status"] == "Infeasible_Problem_Detected"
+
+
+# --- sweeps -------------------------------------------------------------------------
+
+ONE_SINGLE = """
+[sweep]
+name = "{name}"
+game = "single"
+[base]
+mesh_n = 30
+[grid]
+A.dE_b_target = [{targets}]
+"""
+
+
+def _sweep_file(tmp_path: Path, name: str = "one", targets: str = "0.0",
+                file: str = "s.toml") -> Path:
+    path = tmp_path / file
+    path.write_text(ONE_SINGLE.format(name=name, targets=targets))
+    return path
+
+
+def test_a_million_case_sweep_is_refused_at_once_naming_the_cap(tmp_path):
+    import time
+
+    from f1_marl.errors import SweepSpecError
+    from f1_marl.sweep import load_sweep
+    from f1_marl.sweep.spec import MAX_CASES
+
+    values = ", ".join(str(float(i)) for i in range(1000))
+    path = tmp_path / "huge.toml"
+    path.write_text(f"[sweep]\ngame = 'single'\n[grid]\nA.t_init = [{values}]\n"
+                    f"A.y_init = [{values}]\n")
+    t0 = time.perf_counter()
+    with pytest.raises(SweepSpecError, match=rf"1000000 cases .* MAX_CASES = {MAX_CASES}"):
+        load_sweep(path)
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_duplicate_case_names_are_found_in_linear_time(tmp_path):
+    import time
+
+    from f1_marl.errors import SweepSpecError
+    from f1_marl.sweep import parse_sweep
+
+    data = {"sweep": {"game": "single"}, "case": [{"name": f"c{i % 5000}"} for i in range(10000)]}
+    t0 = time.perf_counter()
+    with pytest.raises(SweepSpecError, match="unique; repeated: .*and 4980 more"):
+        parse_sweep(data, "many.toml")
+    assert time.perf_counter() - t0 < 5.0
+
+
+@pytest.mark.parametrize("where", ["sweep", "case"])
+@pytest.mark.parametrize("name", ["../../escaped", "a/b", "..", ".hidden"])
+def test_hostile_sweep_and_case_names_are_refused(where, name):
+    from f1_marl.errors import SweepSpecError
+    from f1_marl.sweep import Case, parse_sweep
+
+    data = {"sweep": {"game": "single", **({"name": name} if where == "sweep" else {})},
+            **({"case": [{"name": name}]} if where == "case" else {})}
+    with pytest.raises(SweepSpecError, match="cannot name a file"):
+        parse_sweep(data, "bad.toml")
+    with pytest.raises(SweepSpecError, match="case name"):
+        Case(name=name, scenario="default", game="single")
+
+
+def test_a_symlink_loop_is_not_reported_as_missing(tmp_path):
+    from f1_marl.errors import SweepSpecError
+    from f1_marl.sweep import load_sweep
+
+    loop = tmp_path / "loop.toml"
+    loop.symlink_to(loop)
+    with pytest.raises(SweepSpecError, match="is a symlink loop"):
+        load_sweep(loop)
+    broken = tmp_path / "broken.toml"
+    broken.symlink_to(tmp_path / "gone.toml")
+    with pytest.raises(SweepSpecError, match="is a broken symlink"):
+        load_sweep(broken)
+
+
+def test_another_sweep_into_a_sweeps_folder_is_refused_naming_both(tmp_path, capsys):
+    from f1_marl.errors import SweepSpecError
+    from f1_marl.sweep import load_sweep, run_sweep
+
+    out = tmp_path / "out"
+    first = load_sweep(_sweep_file(tmp_path, "first"))
+    run_sweep(first, out, jobs=1, progress=None)
+    records = (out / "results.jsonl").read_bytes()
+    sweep_json = (out / "sweep.json").read_bytes()
+    other = load_sweep(_sweep_file(tmp_path, "second", "-1.0e5", "t.toml"))
+    with pytest.raises(SweepSpecError, match=r"sweep 'first' .*not of sweep 'second'"):
+        run_sweep(other, out, jobs=1, progress=None)
+    # the same name with other cases mixes records too
+    same_name = load_sweep(_sweep_file(tmp_path, "first", "-1.0e5", "u.toml"))
+    with pytest.raises(SweepSpecError, match="does not have"):
+        run_sweep(same_name, out, jobs=1, progress=None)
+    code = main(["sweep", str(tmp_path / "t.toml"), "--out", str(out), "--json", "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 1 and "'first'" in captured.err and "'second'" in captured.err
+    assert (out / "results.jsonl").read_bytes() == records
+    assert (out / "sweep.json").read_bytes() == sweep_json
+    # the same sweep again resumes (nothing to run)
+    assert run_sweep(first, out, jobs=1, progress=None)["skipped"] == 1
+
+
+def test_a_second_sweep_into_a_busy_folder_is_refused(tmp_path):
+    from f1_marl.sweep import load_sweep, run_sweep
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with folder_lock(out, "f1-marl sweep other"):
+        with pytest.raises(OutputPathError, match=r"in use by another f1-marl run .*sweep other"):
+            run_sweep(load_sweep(_sweep_file(tmp_path)), out, jobs=1, progress=None)
+    assert not (out / "results.jsonl").exists()
+
+
+def test_scenario_and_config_symlink_loops_are_named(tmp_path, capsys):
+    loop = tmp_path / "loop.toml"
+    loop.symlink_to(loop)
+    with pytest.raises(ScenarioError, match="is a symlink loop"):
+        load_scenario(loop)
+    assert main(["train", str(loop), "--out", str(tmp_path / "o")]) == 1
+    assert "symlink loop" in capsys.readouterr().err
+
+
+def test_a_result_path_in_the_records_cannot_leave_the_sweep_folder(tmp_path):
+    from f1_marl.fileio import append_jsonl
+    from f1_marl.studies.report import sweep_results
+
+    append_jsonl(tmp_path / "results.jsonl", {"case": "x", "converged": True, "verified": True,
+                                              "solution": "../../etc/passwd"})
+    with pytest.raises(OutputPathError, match="outside the output folder"):
+        sweep_results(tmp_path)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl import fileio
 from f1_marl.errors import F1MarlError
 from f1_marl.fileio import atomic_path, atomic_write_text
 from f1_marl.rl.config import TrainConfig, config_to_toml, load_config
@@ -81,14 +82,7 @@ def read_json(path: str | Path) -> Any:
     """The JSON content of ``path`` (a model folder's meta.json or scenario.json, a
     checkpoint's state.json); a torn or unreadable file is a ModelFolderError naming
     it."""
-    path = Path(path)
-    try:
-        return json.loads(path.read_bytes())
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ModelFolderError(f"{path}: not valid JSON ({exc}); the file is torn or "
-                               "damaged: remove the folder or train again") from None
-    except OSError as exc:
-        raise ModelFolderError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    return fileio.read_json(path, ModelFolderError)
 
 
 def read_meta(folder: str | Path) -> dict[str, Any]:

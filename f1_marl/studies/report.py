@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl.fileio import inside
 from f1_marl.ocp.solution import Solution
 from f1_marl.studies.overtakes import last_overtake, solution_overtakes
 from f1_marl.studies.situations import find_situations
@@ -39,7 +40,7 @@ def sweep_results(out_dir: str | Path) -> tuple[list[tuple[dict, Solution]], lis
     good, bad = [], []
     for record in finished_records(out_dir).values():
         if case_record_ok(record) and record.get("solution"):
-            solution = Solution.load(out_dir / record["solution"])
+            solution = Solution.load(inside(out_dir, record["solution"]))
             if "replay" not in record:  # written before the sweep checked replays
                 record = {**record, **replay_figures(solution, record.get("verified"))}
                 if not case_record_ok(record):

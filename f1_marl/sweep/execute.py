@@ -17,6 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from f1_marl.fileio import inside
 from f1_marl.games.registry import solve_game
 from f1_marl.scenario import Scenario
 from f1_marl.sweep.cache import SolverCache
@@ -116,7 +117,7 @@ def neighbour_start(
     from f1_marl.games.strategy import start_from_laps
     from f1_marl.ocp.solution import Solution
 
-    path = out_dir / case.start_from
+    path = inside(out_dir, case.start_from)
     neighbour = Solution.load(path)
     if progress:
         progress(f"start from the neighbour {case.start_case} ({path.name})")
@@ -225,7 +226,7 @@ def run_case(
         return record
     saved = []
     for label, solution in parts:
-        path = solution.save(folder / f"{case.name}{label}.npz")
+        path = solution.save(inside(folder, f"{case.name}{label}.npz"))
         saved.append({"part": label.lstrip(".") or case.game, "solution": str(path.relative_to(out_dir)),
                       **solution_figures(solution, case.exploit_tol)})
     record.update({k: v for k, v in saved[0].items() if k != "part"})

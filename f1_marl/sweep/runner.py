@@ -28,8 +28,15 @@ from typing import Any
 
 from f1_marl.benchmarking import InterruptWatch
 from f1_marl.errors import SweepSpecError
-from f1_marl.fileio import append_jsonl, atomic_write_text, check_writable_dir, dumps_strict
-from f1_marl.fileio import read_jsonl
+from f1_marl.fileio import (
+    append_jsonl,
+    atomic_write_text,
+    check_writable_dir,
+    dumps_strict,
+    folder_lock,
+    read_json,
+    read_jsonl,
+)
 from f1_marl.sweep.cache import SolverCache, structure_key
 from f1_marl.sweep.execute import case_record_ok, run_case
 from f1_marl.sweep.spec import Case, SweepSpec
@@ -37,6 +44,30 @@ from f1_marl.sweep.spec import Case, SweepSpec
 Progress = Callable[[str], None]
 Executor = Callable[[list[Case], Path, Path, "_Progress", bool], None]
 RESULTS_FILE = "results.jsonl"
+SWEEP_FILE = "sweep.json"
+
+
+def check_same_sweep(spec: SweepSpec, out_dir: Path, previous: dict[str, dict[str, Any]]) -> None:
+    """Refuse (SweepSpecError naming both sweeps and the folder) an output folder that
+    holds another sweep: its ``sweep.json`` names another sweep, or its records hold
+    cases this sweep does not have. A folder's records are one sweep's, never mixed."""
+    path = out_dir / SWEEP_FILE
+    if path.is_file():
+        held = read_json(path, SweepSpecError)
+        name = held.get("name") if isinstance(held, dict) else None
+        if name != spec.name:
+            raise SweepSpecError(
+                f"{out_dir}: holds the results of sweep {name!r} ({held.get('source')}), not "
+                f"of sweep {spec.name!r} ({spec.source}); use another --out folder"
+            )
+    names = {c.name for c in spec.cases}
+    foreign = sorted(n for n in previous if n not in names)
+    if foreign:
+        raise SweepSpecError(
+            f"{out_dir}: {RESULTS_FILE} holds {len(foreign)} case(s) that sweep {spec.name!r} "
+            f"({spec.source}) does not have ({', '.join(foreign[:5])}"
+            f"{', ...' if len(foreign) > 5 else ''}); use another --out folder"
+        )
 
 
 def finished_records(out_dir: str | Path) -> dict[str, dict[str, Any]]:
@@ -258,12 +289,31 @@ def run_sweep(
     KeyboardInterrupt propagates after the workers are stopped.
     ``executor(cases, out_dir, results, bar, verbose)`` runs the cases elsewhere (another
     engine, e.g. :mod:`f1_marl.distributed.sweep`); it calls ``bar.started(name)`` and,
-    after appending each record to ``results``, ``bar.finished(record)``."""
+    after appending each record to ``results``, ``bar.finished(record)``.
+    A folder holding another sweep is refused (:func:`check_same_sweep`); one sweep per
+    folder at a time (its lock, :func:`f1_marl.fileio.folder_lock`)."""
     out_dir = check_writable_dir(out_dir)
+    with folder_lock(out_dir, f"f1-marl sweep {spec.name}"):
+        return _run_sweep(spec, out_dir, jobs, retry_failed, progress, verbose, executor,
+                          reuse_builds)
+
+
+def _run_sweep(
+    spec: SweepSpec,
+    out_dir: Path,
+    jobs: int | None,
+    retry_failed: bool,
+    progress: Progress | None,
+    verbose: bool,
+    executor: Executor | None,
+    reuse_builds: bool,
+) -> dict[str, Any]:
+    """:func:`run_sweep` with the folder's lock held."""
     jobs = max(1, jobs or os.cpu_count() or 1)
     results = out_dir / RESULTS_FILE
-    _remove_stale_temporaries(out_dir / "cases")
     previous = finished_records(out_dir)
+    check_same_sweep(spec, out_dir, previous)
+    _remove_stale_temporaries(out_dir / "cases")
     todo = []
     for case in spec.cases:
         old = previous.get(case.name)
@@ -276,7 +326,7 @@ def run_sweep(
                 f"--out folder or remove {results}"
             )
     atomic_write_text(
-        out_dir / "sweep.json",
+        out_dir / SWEEP_FILE,
         dumps_strict({"name": spec.name, "source": spec.source,
                       "cases": [c.to_dict() for c in spec.cases]}, indent=1),
     )

@@ -73,11 +73,15 @@ import itertools
 import json
 import math
 import re
+import time
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from f1_marl.errors import F1MarlError, SweepSpecError
+from f1_marl.errors import F1MarlError, InvalidParameterError, SweepSpecError
+from f1_marl.fileio import SAFE_NAME, safe_name, why_not_a_file
 from f1_marl.games.registry import game_names
 from f1_marl.scenario import Scenario, load_scenario, scenario_to_dict
 from f1_marl.vehicle import load_vehicle
@@ -108,7 +112,9 @@ _TABLES = {"sweep", "base", "grid", "case"}
 #: Case fields that are not part of its fingerprint (the name, how the overrides were
 #: spelt, the base scenario's file: the resolved scenario is; and the runner's start)
 _NOT_FINGERPRINTED = ("name", "overrides", "scenario", "start_from", "start_case")
-_NAME_OK = re.compile(r"^[A-Za-z0-9._=+-]+$")
+#: The most cases one sweep file may hold: each is validated (its scenario built) when
+#: the file is read and is a solve of seconds to minutes; larger studies are several files
+MAX_CASES = 10_000
 
 
 @dataclass(frozen=True)
@@ -135,6 +141,12 @@ class Case:
     # folder) and name of the verified neighbour this run starts from.
     start_from: str | None = None
     start_case: str | None = None
+
+    def __post_init__(self) -> None:
+        try:  # the name is a file name: OUT/cases/<name>.npz
+            safe_name(self.name, "case name")
+        except InvalidParameterError as exc:
+            raise SweepSpecError(str(exc)) from None
 
     def build_scenario(self) -> Scenario:
         """The case's scenario: the base scenario with the overrides applied."""
@@ -332,14 +344,27 @@ def _format(value: Any) -> str:
 
 
 def _auto_name(pairs: list[tuple[str, Any]]) -> str:
+    """A case's name from its values, a safe file name (:data:`f1_marl.fileio.SAFE_NAME`):
+    other characters become ``_``, and a name too long keeps its start and a hash."""
     if not pairs:
         return "base"
     text = "_".join(f"{k}={_format(v)}" for k, v in pairs)
-    return re.sub(r"[^A-Za-z0-9._=+-]", "_", text)
+    name = re.sub(r"[^A-Za-z0-9._=+-]", "_", text).replace("..", "_")
+    if not SAFE_NAME.fullmatch(name):
+        digest = hashlib.sha256(name.encode()).hexdigest()[:12]
+        name = f"c{re.sub(r'^[^A-Za-z0-9]+', '', name)[:100]}_{digest}"
+    return name
 
 
-def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None) -> SweepSpec:
-    """A :class:`SweepSpec` from parsed TOML data; errors name ``source``, table, field."""
+def parse_sweep(
+    data: dict[str, Any],
+    source: str,
+    base_dir: Path | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> SweepSpec:
+    """A :class:`SweepSpec` from parsed TOML data; errors name ``source``, table, field.
+    At most :data:`MAX_CASES` cases (counted before any is built); ``progress`` gets a
+    line every few seconds while the cases' scenarios are validated."""
     extra = sorted(set(data) - _TABLES)
     if extra:
         raise SweepSpecError(f"{source}: unknown table(s) {extra}; known: {sorted(_TABLES)}")
@@ -368,6 +393,11 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
         _check_value(key, value, cars, source, "[sweep]")
     if "verify" in head and not isinstance(head["verify"], bool):
         raise _fail(source, "[sweep]", "field 'verify' must be true or false")
+    if "name" in head:
+        try:
+            safe_name(head["name"], "field 'name'")
+        except InvalidParameterError as exc:
+            raise _fail(source, "[sweep]", str(exc)) from None
     neighbour_starts = head.get("neighbour_starts", False)
     if not isinstance(neighbour_starts, bool) and neighbour_starts != "first":
         raise _fail(source, "[sweep]", "field 'neighbour_starts' must be true, false or "
@@ -413,16 +443,23 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
             raise SweepSpecError(f"{source}: [[case]] {i + 1} must be a table")
         flat = _flatten(raw)
         name = flat.pop("name", None)
-        if name is not None and (not isinstance(name, str) or not _NAME_OK.match(name)):
-            raise _fail(
-                source, f"[[case]] {i + 1}",
-                f"field 'name' = {name!r} must use only letters, digits and . _ = + -",
-            )
+        if name is not None:
+            try:
+                safe_name(name, "field 'name'")
+            except InvalidParameterError as exc:
+                raise _fail(source, f"[[case]] {i + 1}", str(exc)) from None
         for key, value in flat.items():
             _check_value(key, value, cars, source, f"[[case]] {i + 1}")
         entries.append((name, list(flat.items())))
 
     keys = list(grid)
+    count = len(entries) * math.prod(len(grid[k]) for k in keys)
+    if count > MAX_CASES:
+        sizes = " x ".join(f"{len(grid[k])} ({k})" for k in keys) or "1"
+        raise SweepSpecError(
+            f"{source}: {count} cases ({len(entries)} [[case]] x grid {sizes}), more than "
+            f"MAX_CASES = {MAX_CASES} per sweep file; split it into several files"
+        )
     cases: list[Case] = []
     at: dict[tuple[int, tuple[int, ...]], str] = {}  # (entry, grid indices) -> case name
     for entry, (name, own) in enumerate(entries):
@@ -455,12 +492,17 @@ def parse_sweep(data: dict[str, Any], source: str, base_dir: Path | None = None)
                 )
             )
             at[(entry, index)] = case_name
-    names = [c.name for c in cases]
-    dupes = sorted({n for n in names if names.count(n) > 1})
+    counts = Counter(c.name for c in cases)  # linear in the number of cases
+    dupes = sorted(n for n, k in counts.items() if k > 1)
     if dupes:
-        raise SweepSpecError(f"{source}: case names must be unique; repeated: {dupes}")
+        raise SweepSpecError(f"{source}: case names must be unique; repeated: {dupes[:20]}"
+                             + (f" and {len(dupes) - 20} more" if len(dupes) > 20 else ""))
     tracks: set[str] = set()
-    for c in cases:  # every case's scenario must build (vehicle and scenario checks)
+    last_say = time.perf_counter()
+    for i, c in enumerate(cases):  # every case's scenario must build (vehicle and scenario checks)
+        if progress is not None and time.perf_counter() - last_say > 2.0:
+            last_say = time.perf_counter()
+            progress(f"{source}: validating case {i + 1}/{len(cases)}")
         try:
             scenario = c.build_scenario()
             if scenario.track_name not in tracks:
@@ -497,15 +539,18 @@ def _grid_neighbours(at: dict[tuple[int, tuple[int, ...]], str]) -> dict[str, tu
     return out
 
 
-def load_sweep(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep file (errors name the file, table and field)."""
+def load_sweep(path: str | Path, progress: Callable[[str], None] | None = None) -> SweepSpec:
+    """Read and validate a sweep file (errors name the file, table and field);
+    ``progress``: see :func:`parse_sweep`."""
     path = Path(path)
     if path.is_dir():
         raise SweepSpecError(f"sweep file {path} is a directory, not a TOML file")
     if not path.is_file():
-        raise SweepSpecError(f"sweep file {path} does not exist")
+        raise SweepSpecError(f"sweep file {path} {why_not_a_file(path)}")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SweepSpecError(f"{path}: not valid TOML: {exc}") from None
-    return parse_sweep(data, str(path), path.parent.resolve())
+    except OSError as exc:
+        raise SweepSpecError(f"sweep file {path}: cannot be read ({exc.strerror or exc})") from None
+    return parse_sweep(data, str(path), path.parent.resolve(), progress)
