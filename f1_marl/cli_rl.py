@@ -147,6 +147,10 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
     if args.engine == "rllib":
         from f1_marl.distributed.rllib_train import load_rllib_config
 
+        if args.force:
+            raise ValueError("--force: only for --engine sb3 (clear the RLlib run folder "
+                             "yourself, or use another --out)")
+
         cfg, settings = load_rllib_config(args.config)
     else:
         from f1_marl.rl.config import load_config

@@ -44,7 +44,7 @@ from typing import Any
 
 from f1_marl._paths import data_dir
 from f1_marl.errors import InvalidParameterError, ScenarioError
-from f1_marl.fileio import safe_name
+from f1_marl.fileio import safe_name, why_not_a_file
 from f1_marl.physics.aero_modes import check_straight_zones
 from f1_marl.vehicle import DEFAULT_PRESET, VehicleParams, load_vehicle, vehicle_from_dict
 
@@ -386,7 +386,7 @@ def load_scenario(
                     f"known: {scenario_names()}"
                 )
         elif not path.is_file():
-            raise ScenarioError(f"scenario file {path} does not exist")
+            raise ScenarioError(f"scenario file {path} {why_not_a_file(path)}")
         scenario = _read_scenario_file(path.resolve())
     if "track" in changes:
         changes["track_name"] = changes.pop("track")

@@ -192,3 +192,23 @@ def test_train_flags_are_checked_by_name(tmp_path, argv, flag, capsys):
     with pytest.raises(SystemExit) as info:
         main(["train", "x.toml", "--out", str(tmp_path), *argv])
     assert info.value.code == 2 and f"argument {flag}:" in capsys.readouterr().err
+
+
+def test_exploit_library_refuses_no_seeds_and_bad_steps():
+    from f1_marl.exploit import approximate_exploitability
+    from f1_marl.scenario import load_scenario
+
+    scenario = load_scenario("default", mesh_n=40)
+    specs = {"A": "nash", "B": "nash"}
+    with pytest.raises(ValueError, match="seeds: at least one"):
+        approximate_exploitability({}, "B", scenario, specs=specs, seeds=())
+    with pytest.raises(ValueError, match="steps: .*>= 1, got -5"):
+        approximate_exploitability({}, "B", scenario, specs=specs, steps=-5)
+
+
+def test_force_is_for_sb3_only(tmp_path, capsys):
+    config = tmp_path / "c.toml"
+    config.write_text(config_to_toml(_cfg()))
+    assert main(["train", str(config), "--out", str(tmp_path / "o"), "--engine", "rllib",
+                 "--force"]) == 1
+    assert "--force: only for --engine sb3" in capsys.readouterr().err

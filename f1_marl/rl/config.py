@@ -244,13 +244,20 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> TrainConfi
 def read_config_tables(path: str | Path) -> dict[str, Any]:
     """The parsed TOML tables of a config file (ConfigError naming a missing or
     malformed file)."""
+    from f1_marl.fileio import why_not_a_file
+
     path = Path(path)
     try:
         return tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
-    except tomllib.TOMLDecodeError as exc:
+        why = why_not_a_file(path)
+        raise ConfigError(f"{path}: no such config file" + (
+            "" if why == "does not exist" else f" ({why})")) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: config file {why_not_a_file(path)} "
+                          f"({exc.strerror or exc})") from None
 
 
 def load_config(path: str | Path) -> TrainConfig:
