@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from f1_marl.distributed.cluster import cluster_cpus, connected
-from f1_marl.fileio import append_jsonl, atomic_write_bytes
+from f1_marl.fileio import append_jsonl, atomic_write_bytes, inside
 from f1_marl.sweep.cache import SolverCache
 from f1_marl.sweep.execute import run_case
 from f1_marl.sweep.runner import Progress, run_sweep
@@ -115,9 +115,10 @@ class RayExecutor:
         except self.ray.exceptions.RayError as exc:  # worker or node lost, retries spent
             crashed = not isinstance(exc, self.ray.exceptions.RayTaskError)
             record, files = _lost_record(case, exc, crashed), {}
-        for rel, data in files.items():
-            (out_dir / rel).parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_bytes(out_dir / rel, data)
+        for rel, data in files.items():  # a task's file never lands outside the folder
+            path = inside(out_dir, rel)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(path, data)
         append_jsonl(results, record)
         bar.finished(record)
 
