@@ -87,7 +87,7 @@ def respond_each_in_parallel(
     runs: list[tuple[str, str]] = []
     for car in cars:
         solver = solvers.solver(car)  # built here, inherited by the workers
-        if any(parse_start(kind)[0] == "solo" for kind in starts):
+        if any(parse_start(kind)[0] in ("solo", "noisy_solo") for kind in starts):
             solvers.solo(car)
         mine = list(starts)
         if "multipliers" in mine and "primal" in mine:

@@ -20,6 +20,13 @@ starts:
   lap alongside or behind the other's all the way round. Why: on Monza with B 0.1 s
   behind and 0.4 MJ more to spend, B's response to A's solo lap from B's own solo lap
   (which drives through A) ended "infeasible" from every start (1263-1500 iterations);
+* ``noisy_solo:7`` / ``noisy_primal:7``: the solo lap (or the current strategy) with its
+  lateral offset moved by a seeded random, piecewise-linear profile (seed 7, at most
+  :data:`NOISE_AMPLITUDE_M` either side, a new value every :data:`NOISE_SPACING_M`):
+  a start in another basin of the same line, drawn the same on every machine (numpy's
+  PCG64 and linear interpolation only, no CPU-dependent kernel). Why: the stored
+  default Nash's B has a response 3.74 ms faster than its lap that the other starts
+  reach only on some floating-point paths (issue 21);
 
 then, optionally, restarts: a primal-only re-solve from the best result so far, kept
 while it improves by more than ``tol``.
@@ -28,7 +35,9 @@ while it improves by more than ``tol``.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+
+import numpy as np
 
 from f1_marl.ocp.car_solver import CarSolver, StartPoint, build_key
 from f1_marl.ocp.solution import STATE_NAMES, CarSolution
@@ -36,10 +45,27 @@ from f1_marl.ocp.solver import NlpResult, SolverError, SolverOptions
 from f1_marl.scenario import Scenario
 
 Progress = Callable[[str], None]
-START_KINDS = ("multipliers", "primal", "solo", "follow")
-#: Starts of a thorough best response (verification, docs/spec.md): three, and the solo lap
-#: shifted 1 m to either side.
-THOROUGH_STARTS = ("multipliers", "primal", "solo", "solo:+1.0", "solo:-1.0")
+START_KINDS = ("multipliers", "primal", "solo", "follow", "noisy_solo", "noisy_primal")
+#: Starts whose number is a seed (a whole number >= 0), not a shift in metres.
+SEEDED_KINDS = ("noisy_solo", "noisy_primal")
+#: Largest lateral move of a seeded start [m], and the spacing of its random values [m].
+NOISE_AMPLITUDE_M = 1.5
+NOISE_SPACING_M = 150.0
+#: Starts of a thorough best response (verification, docs/spec.md): the strategy with and
+#: without its multipliers, the solo lap and that lap 1 m to either side, the other car's
+#: line 2.5 m to either side, and a seeded random line of the solo lap and of the
+#: strategy. The exploitability is the best gain over all of them (and the restarts).
+THOROUGH_STARTS = (
+    "multipliers",
+    "primal",
+    "solo",
+    "solo:+1.0",
+    "solo:-1.0",
+    "follow:+2.5",
+    "follow:-2.5",
+    "noisy_solo:1",
+    "noisy_primal:2",
+)
 
 
 @dataclass
@@ -216,13 +242,15 @@ class ResponseSolvers:
                 best = (sol, res)
 
         for kind, (base, shift) in zip(starts, parsed, strict=True):
-            if base == "solo":
+            if base in ("solo", "noisy_solo"):
                 source = self.solo(car)
             elif base == "follow":
                 source = followed(current, car, self.scenario)
             else:
                 source = current[car]
-            if shift:
+            if base in SEEDED_KINDS:
+                source = perturbed(source, int(shift), self.scenario)
+            elif shift:
                 source = shifted(source, shift, self.scenario)
             point = solver.start_from(source, with_multipliers=base == "multipliers")
             if base == "multipliers" and point.lam_x is None:
@@ -249,24 +277,30 @@ class ResponseSolvers:
 
 def parse_start(kind: str) -> tuple[str, float]:
     """("base", lateral shift [m]) of a start kind such as ``solo:+1.0``."""
-    base, _, shift = kind.partition(":")
+    base, _, shift = kind.partition(":") if isinstance(kind, str) else (kind, "", "")
     if base not in START_KINDS or (shift and base == "multipliers"):
         raise ValueError(
             f"unknown start {kind!r}; known: {START_KINDS}, optionally "
-            "'primal:<metres>', 'solo:<metres>' or 'follow:<metres>'"
+            "'primal:<metres>', 'solo:<metres>', 'follow:<metres>', "
+            "'noisy_solo:<seed>' or 'noisy_primal:<seed>'"
         )
+    if base in SEEDED_KINDS:
+        if not shift.isdigit():
+            raise ValueError(f"start {kind!r}: the seed must be a whole number >= 0")
+        return base, float(int(shift))
     try:
-        return base, float(shift) if shift else 0.0
+        value = float(shift) if shift else 0.0
     except ValueError:
         raise ValueError(f"start {kind!r}: the shift must be a number of metres") from None
+    if not np.isfinite(value):
+        raise ValueError(f"start {kind!r}: the shift must be a finite number of metres")
+    return base, value
 
 
 def followed(current: dict[str, CarSolution], car: str, scenario: Scenario) -> CarSolution:
     """A start point for ``car``: the lap of the other car nearest to it by start time,
     moved to ``car``'s start time and start battery (states t and E_b offset), without
     solver vectors."""
-    from dataclasses import replace
-
     spec = scenario.car(car)
     other = min(
         (c for c in scenario.cars if c.name != car),
@@ -280,14 +314,29 @@ def followed(current: dict[str, CarSolution], car: str, scenario: Scenario) -> C
                    lam_x=None, lam_g=None)
 
 
-def shifted(car: CarSolution, dy: float, scenario: Scenario) -> CarSolution:
-    """A copy of ``car`` with its lateral offset shifted by ``dy`` [m] (clipped to the
-    track limits, 5 cm inside), without solver vectors: a start point only."""
-    from dataclasses import replace
-
-    import numpy as np
-
+def shifted(car: CarSolution, dy: float | np.ndarray, scenario: Scenario) -> CarSolution:
+    """A copy of ``car`` with its lateral offset shifted by ``dy`` [m] (a number, or one
+    value per node; clipped to the track limits, 5 cm inside), without solver vectors: a
+    start point only."""
     y_min, y_max = scenario.mesh().y_bounds(car.params.w_car)
     states = car.states.copy()
     states[5] = np.clip(states[5] + dy, y_min + 0.05, y_max - 0.05)
     return replace(car, states=states, w=None, lam_x=None, lam_g=None)
+
+
+def lateral_noise(s: np.ndarray, length: float, seed: int) -> np.ndarray:
+    """A seeded lateral move [m] at the arc lengths ``s`` [m]: uniform random values in
+    [-NOISE_AMPLITUDE_M, NOISE_AMPLITUDE_M] about every NOISE_SPACING_M, joined linearly
+    and periodic over the lap ``length`` [m]. Exact operations only, so that every
+    machine draws the same start."""
+    count = max(4, int(length // NOISE_SPACING_M))
+    knots = np.arange(count + 1) * (length / count)
+    values = np.random.default_rng(seed).uniform(-1.0, 1.0, count) * NOISE_AMPLITUDE_M
+    return np.interp(s, knots, np.append(values, values[0]))
+
+
+def perturbed(car: CarSolution, seed: int, scenario: Scenario) -> CarSolution:
+    """A copy of ``car`` with its lateral offset moved by :func:`lateral_noise` of
+    ``seed`` (clipped to the track limits), without solver vectors: a start point."""
+    mesh = scenario.mesh()
+    return shifted(car, lateral_noise(mesh.s, float(mesh.s[-1]), seed), scenario)

@@ -1,12 +1,15 @@
 """Verification of a claimed equilibrium: every car's exploitability.
 
 Fix every other car on its equilibrium trajectory and solve the car's own problem (its
-best response) from several starts: the equilibrium with its multipliers, the
-equilibrium primal only, the car's solo lap, and the solo lap shifted 1 m to either
-side (see :mod:`f1_marl.games.response`).
-The best lap-time improvement found is the car's *exploitability* (0 for an exact
-equilibrium). A KKT point is only a local equilibrium, and the multiplier warm start
-alone only confirms local stationarity, so the other starts matter (docs/spec.md, "Games").
+best response) from several starts (:data:`~f1_marl.games.response.THOROUGH_STARTS`:
+the equilibrium with and without its multipliers, the car's solo lap and that lap 1 m
+to either side, the other car's line 2.5 m to either side, seeded random lines of the
+solo lap and of the equilibrium), then restarts from the best found. The best lap-time
+improvement found is the car's *exploitability* (0 for an exact equilibrium): a lower
+bound of the true one, the best gain over the starts tried, which the report counts.
+A KKT point is only a local equilibrium, and the multiplier warm start alone only
+confirms local stationarity, so the other starts matter (docs/spec.md, "Games"): which
+basin a single start ends in can hinge on the last bit of a floating-point path.
 """
 
 from __future__ import annotations
@@ -44,10 +47,14 @@ def verify_equilibrium(
     for car in chosen:
         eq = solution.cars[car]
         best, _, attempts = answers[car]
+        converged = [a for a in attempts if a.converged]
         report[car] = {
             "equilibrium_lap_s": eq.lap_time,
             "best_response_lap_s": None if best is None else best.lap_time,
             "exploitability_s": None if best is None else max(0.0, eq.lap_time - best.lap_time),
+            "starts_tried": len(attempts),
+            "starts_converged": len(converged),
+            "best_start": min(converged, key=lambda a: a.lap_s).start if converged else None,
             "attempts": [a.as_dict() for a in attempts],
         }
         if best is not None:
@@ -81,8 +88,15 @@ def format_gains(report: dict[str, dict]) -> str:
     """One line of every car's best-response gain [ms] from a verification report
     (a Stackelberg leader's marked, since it need not vanish)."""
     parts = []
+    counts = set()
     for car, entry in report.items():
         gain = entry["exploitability_s"]
         text = f"{car} {gain * 1e3:.3f} ms" if gain is not None else f"{car} n/a"
         parts.append(text + (" (leader)" if entry.get("must_vanish") is False else ""))
-    return ", ".join(parts)
+        if "starts_tried" in entry:
+            counts.add((entry["starts_converged"], entry["starts_tried"]))
+    line = ", ".join(parts)
+    if counts:  # the best gain found: a lower bound over the starts tried
+        line += " (best gain over " + ", ".join(f"{c}/{t}" for c, t in sorted(counts))
+        line += " converged starts)"
+    return line
