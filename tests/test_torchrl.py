@@ -59,6 +59,18 @@ def test_batched_torchrl_env_passes_the_spec_checks_and_matches_the_vec_env() ->
         assert not dones.any() and not td["done"].any()
 
 
+def test_batched_torchrl_env_with_an_opponent_driven_inside() -> None:
+    from f1_marl import load_scenario
+    from f1_marl.policy_specs import batched_drivers
+
+    scenario = load_scenario("default", **COARSE)
+    env = F1TorchRLEnv(scenario, 2, seed=0, opponents=batched_drivers({"A": "random:1"}, scenario))
+    assert env.agent_names == ("B",)
+    check_env_specs(env)
+    td = env.rollout(30, break_when_any_done=False)
+    assert td["next", "agents", "observation"].shape == (2, 30, 1, 39)
+
+
 def test_batched_torchrl_env_ends_and_resets_races_one_by_one() -> None:
     env = F1TorchRLEnv(n_races=2, seed=0, **COARSE)
     td = env.reset()

@@ -32,7 +32,9 @@ class F1TorchRLEnv(EnvBase):
     normalized actions, rewards, penalties and ends) as a multi-agent TorchRL env with
     ``batch_size = (n_races,)`` and one group ``"agents"`` of the learning cars:
 
-    * ``("agents", "observation")`` (n_races, n_cars, obs_size) float32;
+    * ``("agents", "observation")`` (n_races, n_cars, obs_size) float32, and
+      ``("agents", "finished")`` (n_races, n_cars, 1) bool: the car finished the race on
+      this step (not retired);
     * ``("agents", "action")`` (n_races, n_cars, 4) in [-1, 1] (throttle, mguk,
       brake, lateral; clipped; NaN, complex raise);
     * ``("agents", "reward")`` (n_races, n_cars, 1) [s-equivalent, minus the step's time
@@ -68,7 +70,10 @@ class F1TorchRLEnv(EnvBase):
         self.observation_spec = Composite(
             {
                 GROUP: Composite(
-                    {"observation": Unbounded((E, L, obs_size), dtype=torch.float32)},
+                    {
+                        "observation": Unbounded((E, L, obs_size), dtype=torch.float32),
+                        "finished": Categorical(2, (E, L, 1), dtype=torch.bool),
+                    },
                     shape=(E, L),
                 )
             },
@@ -111,8 +116,8 @@ class F1TorchRLEnv(EnvBase):
             obs = self.vec.learner_observations()
         E, L = self.n_races, self.n_agents
         false = torch.zeros((E, L, 1), dtype=torch.bool, device=self.device)
-        agents = {"observation": self._tensor(obs.reshape(E, L, -1))}
-        agents.update(done=false, terminated=false.clone(), truncated=false.clone())
+        agents = {"observation": self._tensor(obs.reshape(E, L, -1)), "finished": false}
+        agents.update(done=false.clone(), terminated=false.clone(), truncated=false.clone())
         root = torch.zeros((E, 1), dtype=torch.bool, device=self.device)
         return TensorDict(
             {
@@ -142,8 +147,10 @@ class F1TorchRLEnv(EnvBase):
         terminated = torch.as_tensor(out.terminated[:, rows], device=self.device)
         terminated = terminated.reshape(E, L, 1)
         done = ended.reshape(E, 1, 1).expand(E, L, 1).clone()
+        finished = out.finished[:, None] & ~out.stopped[:, rows]
         agents = {
             "observation": self._tensor(obs),
+            "finished": torch.as_tensor(finished, device=self.device).reshape(E, L, 1),
             "reward": self._tensor(out.rewards[:, rows].reshape(E, L, 1)),
             "done": done,
             "terminated": terminated,
