@@ -173,7 +173,8 @@ class F1TorchRLEnv(EnvBase):
         self.vec.seed(check_seed(seed))
 
     def _tensor(self, values: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(np.asarray(values, dtype=np.float32), device=self.device)
+        # a copy: the simulator writes restarted races into its arrays in place
+        return torch.tensor(np.asarray(values, dtype=np.float32), device=self.device)
 
 
 __all__ = ["F1TorchRLEnv", "GROUP"]

@@ -234,8 +234,7 @@ class F1VecEnv(VecEnv):
                         "finished": bool(out.finished[e]) and not out.stopped[e, i],
                         "race_time": float(out.race_time[e, i]),
                     }
-            self.restart(races)
-            obs = self._obs_full  # a copy: the terminal observations above stay
+            self.restart(races)  # the terminal observations above are copies
         rewards = out.rewards
         if self._opponents:
             keep = (np.arange(E)[:, None] * C + self._rows[None, :]).ravel()
@@ -312,7 +311,8 @@ class F1VecEnv(VecEnv):
 
     def restart(self, races: np.ndarray) -> np.ndarray:
         """Restart ``races`` (indices) with new starts drawn from the scenario's ranges;
-        returns their cars' observations (len(races) * n_cars, obs_size)."""
+        returns their cars' observations (len(races) * n_cars, obs_size), also written
+        into the rows of the observations the last :meth:`advance` returned."""
         if self.state is None:
             raise ResetNeededError("the F1VecEnv was never reset: call reset() first")
         m, C = self.model, self.n_cars
@@ -333,8 +333,7 @@ class F1VecEnv(VecEnv):
         )
         obs = self._observe(fresh, (w_x, w_z), target)
         rows = (races[:, None] * C + np.arange(C)[None, :]).ravel()
-        self._obs_full = self._obs_full.copy()
-        self._obs_full[rows] = obs
+        self._obs_full[rows] = obs  # in place: the array advance() returned changes too
         return obs
 
     def learner_observations(self) -> np.ndarray:
