@@ -119,7 +119,9 @@ class F1VecEnv(VecEnv):
     holds ``retired`` (the reason or None), ``finished`` and ``race_time`` [s]. Starts
     are drawn like ``F1RacingEnv.reset`` from the VecEnv's own generator (``seed()``).
     Track limits: ``"terminate"`` or ``"wall"``; collisions: as in the PettingZoo env.
-    Wrap with ``VecMonitor`` for episode returns.
+    Wrap with ``VecMonitor`` for episode returns. ``n_races``: an integer (numpy's too,
+    not a bool) in [1, :data:`MAX_RACES`]. One step is :meth:`advance` (all races) then
+    :meth:`restart` of the ended ones; TorchRL's env calls the two apart.
 
     ``opponents``: ``{car: BatchedDriver}`` drives those cars inside the env (their
     start state fixed when the driver gives one, e.g. a replayed solution's); the
