@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import DTypeLike
 
@@ -14,22 +16,29 @@ def readonly(a: object, dtype: DTypeLike | None = None) -> np.ndarray:
     return out
 
 
-#: Mantissa bits kept by :func:`canonical`: a relative resolution of 2**-26 (1.5e-8),
-#: far below any physical meaning of a track's heading or curvature, and far above the
-#: few-ulp (1e-16) spread of numpy's vectorised transcendental kernels.
-CANONICAL_BITS = 26
+
+def _libm(function: object, nargs: int) -> np.ufunc:
+    return np.frompyfunc(function, nargs, 1)
 
 
-def canonical(a: object, bits: int = CANONICAL_BITS) -> np.ndarray:
-    """``a`` (float64) rounded to ``bits`` mantissa bits, by exact operations only.
+_ATAN2 = _libm(math.atan2, 2)
+_POW = _libm(math.pow, 2)
 
-    Why: numpy picks its kernels for sin, cos, arctan2, power and hypot by CPU (AVX-512
-    or not), and their results differ in the last bits. Such values enter IPOPT through
-    the track (heading, curvature) and the solo lap's quasi-steady guess, and IPOPT's
-    path, hence which local optimum a solve reaches, depends on every bit. Rounded here,
-    the inputs are the same bits on every machine unless a value lies within a few ulps
-    of a rounding boundary (about 1e-8 chance per value)."""
-    x = np.asarray(a, dtype=float)
-    mantissa, exponent = np.frexp(x)
-    scale = float(2**bits)
-    return np.ldexp(np.round(mantissa * scale) / scale, exponent)
+
+def libm_arctan2(y: object, x: object) -> np.ndarray:
+    """``np.arctan2(y, x)`` [rad] computed by the C library, element by element.
+
+    Why: numpy picks its kernels for arctan2, power and exp by CPU: with AVX-512 it uses
+    SVML, whose results differ from the C library's in the last bits (1417 of 20 000
+    random arguments for arctan2, measured with numpy 2.4.6), and without it the C
+    library's. The track's heading and curvature, from which every NLP is built, come
+    from them, and IPOPT's path (which local optimum a solve reaches) depends on every
+    bit. Through the C library the values are those of numpy without AVX-512 on every
+    CPU."""
+    return np.asarray(_ATAN2(y, x), dtype=float)
+
+
+def libm_power(x: object, exponent: object) -> np.ndarray:
+    """``np.power(x, exponent)`` computed by the C library, element by element (see
+    :func:`libm_arctan2` for why)."""
+    return np.asarray(_POW(x, exponent), dtype=float)

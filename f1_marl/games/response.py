@@ -331,6 +331,7 @@ def lateral_noise(s: np.ndarray, length: float, seed: int) -> np.ndarray:
     machine draws the same start."""
     count = max(4, int(length // NOISE_SPACING_M))
     knots = np.arange(count + 1) * (length / count)
+    knots[-1] = length  # the lap closes exactly
     values = np.random.default_rng(seed).uniform(-1.0, 1.0, count) * NOISE_AMPLITUDE_M
     return np.interp(s, knots, np.append(values, values[0]))
 

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 from scipy.ndimage import gaussian_filter1d
 
-from f1_marl._arrays import canonical, readonly
+from f1_marl._arrays import readonly
 from f1_marl.errors import InvalidParameterError
 from f1_marl.track.corners import Corner, Straight, find_corners, find_straights
 from f1_marl.track.geometry import winding_turns
@@ -76,10 +76,6 @@ class Track:
     def __post_init__(self) -> None:
         for name in ("s", "x", "y", "heading", "curvature", "w_right", "w_left", "slope"):
             object.__setattr__(self, name, readonly(getattr(self, name), float))
-        # Heading and curvature come from arctan2, hypot and power, whose numpy kernels
-        # differ by CPU in the last bits; every solve's NLP is built from them.
-        for name in ("heading", "curvature"):
-            object.__setattr__(self, name, readonly(canonical(getattr(self, name))))
         s_ext = np.append(self.s, self.length)
         psi_ext = np.append(self.heading, self.heading[0] - self.total_turning)
         gamma_ext = np.append(self.curvature, self.curvature[0])

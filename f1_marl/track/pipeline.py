@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from f1_marl._arrays import libm_arctan2, libm_power
 from f1_marl.errors import TrackFormatError
 from f1_marl.track.geometry import (
     DUPLICATE_TOL,
@@ -130,8 +131,10 @@ def build_track(
     c = np.interp(s, s_table, c_table)
     pos, d1, d2 = spline(c), spline(c, 1), spline(c, 2)
     speed = np.hypot(d1[:, 0], d1[:, 1])
-    curvature = -(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
-    heading = np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))
+    # arctan2 and power through the C library: numpy's kernels for them differ by CPU
+    # (AVX-512 or not) in the last bits, and every NLP is built from these two arrays
+    curvature = -(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / libm_power(speed, 3.0)
+    heading = np.unwrap(libm_arctan2(d1[:, 1], d1[:, 0]))
     _check_winding(heading, where)
 
     s_points = np.interp(chord[:-1], c_table, s_table)
