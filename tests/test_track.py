@@ -611,6 +611,19 @@ def test_shallow_crossing_is_rejected_and_steep_distant_one_is_a_bridge(tmp_path
     assert "1 bridge crossing" in track.summary()
 
 
+@pytest.mark.parametrize("first", [28, 29, 30, 31, 32])
+def test_a_crossing_through_the_first_point_is_counted_once(tmp_path, first):
+    """Issue 21: with the figure-eight's crossing on the lap's first point (point 30 of
+    the 40 deg eight at 4 m spacing lies on both straights), the segments either side
+    of that vertex and of the closing segment all meet the other part: still one
+    crossing, as with the start a few points before or after it."""
+    x, y = integrate(figure_eight(40.0), spacing=4.0)
+    x, y = np.roll(x[:-1], -first), np.roll(y[:-1], -first)
+    track = read_tumftm_csv(write_csv(tmp_path / f"eight{first}.csv", x, y))
+    assert len(track.crossings) == 1, track.crossings
+    assert track.total_turning == 0.0
+
+
 def test_knot_with_three_crossings_is_rejected(tmp_path):
     t = np.linspace(0, 2 * np.pi, 1500, endpoint=False)
     x, y = 150 * (np.sin(t) + 2 * np.sin(2 * t)), 150 * (np.cos(t) - 2 * np.cos(2 * t))

@@ -272,6 +272,32 @@ def _check_polyline(points: np.ndarray, where: Where) -> None:
         )
 
 
+def _distinct_crossings(
+    first: np.ndarray, second: np.ndarray, length: float, tol: float
+) -> np.ndarray:
+    """The chord positions [m] of the distinct crossings among segment pairs that meet at
+    chord positions (``first[k]``, ``second[k]``) of a closed polyline of ``length`` [m]:
+    pairs whose two positions both lie within ``tol`` [m] of another pair's (either way
+    round, and periodic over the lap) are one crossing, where the line passes through a
+    vertex on it, the lap's first point included. Each crossing is reported at its
+    smallest chord position."""
+
+    def near(a: float, b: float) -> bool:
+        d = abs(a - b) % length
+        return min(d, length - d) <= tol
+
+    clusters: list[list[tuple[float, float]]] = []
+    for a, b in zip(first.tolist(), second.tolist(), strict=True):
+        for cluster in clusters:
+            x, y = cluster[0]
+            if (near(a, x) and near(b, y)) or (near(a, y) and near(b, x)):
+                cluster.append((a, b))
+                break
+        else:
+            clusters.append([(a, b)])
+    return np.sort([min(p for pair in c for p in pair) for c in clusters])
+
+
 def _check_crossings(points: np.ndarray, where: Where) -> list[float]:
     """Raise on a self-intersecting centerline; return the chord positions [m] of the
     crossings accepted as bridges (steep crossings of parts of the lap far apart)."""
@@ -298,8 +324,7 @@ def _check_crossings(points: np.ndarray, where: Where) -> list[float]:
             f"{separation[k]:.0f} m apart along the lap (only steep crossings of distant "
             "parts are accepted, as bridges)"
         )
-    positions = np.sort(chord[i])
-    positions = positions[np.concatenate([[True], np.diff(positions) > 2.0 * seg_len.max()])]
+    positions = _distinct_crossings(chord[i], chord[j], chord[-1], 2.0 * seg_len.max())
     if positions.size > _MAX_BRIDGES:
         raise TrackFormatError(
             f"{where.source}: the centerline crosses itself {positions.size} times; at most "
