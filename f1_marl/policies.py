@@ -39,7 +39,7 @@ class ReplayPolicy:
     At mesh node k (``info["node"]``) it returns the controls of interval k of the
     solution (P_f, P_k, P_brk, P_K2ES [W], a_lat [m/s^2]); on later laps the same lap
     again. Open loop: from the solution's own start state (see
-    :func:`f1_marl.evaluation.replay_solution`) it reproduces the solution's states.
+    :func:`f1_marl.env.replay.replay_solution`) it reproduces the solution's states.
     """
 
     action_mode = "physical"

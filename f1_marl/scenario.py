@@ -45,7 +45,7 @@ from typing import Any
 from f1_marl._paths import data_dir
 from f1_marl.errors import InvalidParameterError, ScenarioError
 from f1_marl.fileio import safe_name, why_not_a_file
-from f1_marl.physics.aero_modes import check_straight_zones
+from f1_marl.track.zones import check_straight_zones
 from f1_marl.vehicle import DEFAULT_PRESET, VehicleParams, load_vehicle, vehicle_from_dict
 
 try:  # Python >= 3.11

@@ -15,7 +15,7 @@ import argparse
 import time
 from pathlib import Path
 
-from f1_marl.evaluation import replay_solution
+from f1_marl.env.replay import replay_solution
 from f1_marl.fileio import atomic_write_text
 from f1_marl.games.refine import solve_refined
 from f1_marl.games.taxonomy import GameCosts, classify

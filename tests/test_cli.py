@@ -180,7 +180,7 @@ def test_replay_of_broken_files_is_one_clear_error(tmp_path, capsys):
 
 
 def test_cli_json_never_prints_nan(tmp_path, capsys, monkeypatch):
-    import f1_marl.evaluation
+    import f1_marl.env.replay
     from f1_marl.policies import load_baseline
 
     path = load_baseline("nash").save(tmp_path / "nash.npz")
@@ -188,7 +188,7 @@ def test_cli_json_never_prints_nan(tmp_path, capsys, monkeypatch):
     def unfinished(solution, **kwargs):  # a replay whose car never reached the line
         return {"lap_time_error_s": float("nan"), "max_abs_v_error": float("inf"), "cars": {}}
 
-    monkeypatch.setattr(f1_marl.evaluation, "replay_solution", unfinished)
+    monkeypatch.setattr(f1_marl.env.replay, "replay_solution", unfinished)
     assert main(["replay", str(path), "--json"]) == 0
     result = _strict_json(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["lap_time_error_s"] is None and result["max_abs_v_error"] is None

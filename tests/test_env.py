@@ -373,7 +373,7 @@ def test_bad_arguments() -> None:
 def test_lossless_gearbox_solves_a_lap_and_runs_in_the_env() -> None:
     """a_g = 0 (a valid model: no gearbox loss) passes through the solver's guess, the
     scripted policy and the simulator (the guess used to divide by -4 a_g)."""
-    from f1_marl.evaluation import replay_solution
+    from f1_marl.env.replay import replay_solution
     from f1_marl.games.single import solve_single
 
     lossy = f1_marl.load_scenario("default", mesh_n=60)

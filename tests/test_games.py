@@ -351,7 +351,7 @@ def test_verified_fixed_point_is_the_result_when_the_kkt_solve_from_it_is_not(
     exploitable point; the fixed point itself, polished and verified, is then the
     result. Here every KKT point is reported exploitable (B 0.5 s), the fixed point is
     verified for real; the result replays consistently in the env."""
-    from f1_marl.evaluation import replay_solution
+    from f1_marl.env.replay import replay_solution
     from f1_marl.games import strategy
 
     real_verify = strategy.verify_equilibrium

@@ -173,7 +173,7 @@ def test_cli_refuses_an_unknown_preset(tmp_path, capsys):
 
 
 def test_env_replays_a_2026_lap_within_1_ms(speedway_2026):
-    from f1_marl.evaluation import replay_solution
+    from f1_marl.env.replay import replay_solution
 
     scenario, sol = speedway_2026  # derating and straight-mode zones both act here
     mesh = scenario.mesh()
@@ -320,7 +320,7 @@ def _scenario_file(tmp_path, aero: str) -> str:
 
 
 def test_scenario_zones_set_the_mask_of_solver_and_env(tmp_path):
-    from f1_marl.evaluation import replay_solution
+    from f1_marl.env.replay import replay_solution
     from f1_marl.scenario import scenario_from_dict, scenario_to_dict
     from f1_marl.sim import build_model
 

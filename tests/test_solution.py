@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from f1_marl.env.replay import replay_solution
 from f1_marl.errors import SolutionFormatError
-from f1_marl.evaluation import replay_solution
 from f1_marl.ocp.solution import Solution
 from f1_marl.policies import load_baseline
 from f1_marl.scenario import load_scenario

@@ -10,11 +10,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
-from f1_marl import cli_rl
+from f1_marl.cli import rl as cli_rl
+from f1_marl.cli.arguments import checked
+from f1_marl.cli.output import progress_printer
 from f1_marl.errors import (
     F1MarlError,
     InvalidParameterError,
@@ -42,9 +43,6 @@ def _energy_target(text: str) -> tuple[str, float]:
         ) from None
 
 
-_checked = cli_rl.checked  # argparse types of checked numbers, naming the flag
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="f1-marl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -58,12 +56,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     solve.add_argument(
         "--n",
-        type=_checked(whole_number, minimum=10),
+        type=checked(whole_number, minimum=10),
         help="mesh size N (default: the track's rule)",
     )
     solve.add_argument(
         "--gap",
-        type=_checked(finite_number),
+        type=checked(finite_number),
         help="initial gap time [s]: car i starts i*GAP after the first car (negative: "
         "the last car ahead, at the first car's start time)",
     )
@@ -79,14 +77,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     solve.add_argument(
         "--eps",
-        type=_checked(positive_number),
+        type=checked(positive_number),
         nargs="+",
         help="Scholtes relaxation schedule of the KKT games (each > 0)",
     )
     solve.add_argument("--no-verify", action="store_true", help="skip the exploitability check")
     solve.add_argument(
         "--jobs",
-        type=_checked(whole_number, minimum=1),
+        type=checked(whole_number, minimum=1),
         help="games: processes for the best responses' starts (default: the core count; "
         "the same result as 1)",
     )
@@ -113,7 +111,7 @@ def _parser() -> argparse.ArgumentParser:
 
     track = sub.add_parser("track", help="print a track's summary and save its map")
     track.add_argument("name", nargs="?", default="compact", help="track name or path")
-    track.add_argument("--n", type=_checked(whole_number, minimum=10), help="mesh size N")
+    track.add_argument("--n", type=checked(whole_number, minimum=10), help="mesh size N")
     track.add_argument("--out", default="out", help="output folder")
     track.add_argument("--json", action="store_true", help="end with one JSON line")
 
@@ -185,16 +183,6 @@ def _reachable_range(spec, target: float) -> tuple[float, float] | None:
     lo = max(spec.E_b0_range[0], -target, 0.0)
     hi = min(spec.E_b0_range[1], spec.params.E_b_max - target, spec.params.E_b_max)
     return (lo, hi) if lo <= hi else None
-
-
-def _say(quiet: bool):
-    start = time.perf_counter()
-
-    def say(text: str) -> None:
-        if not quiet:
-            print(f"[{time.perf_counter() - start:7.1f} s] {text}", flush=True)
-
-    return say
 
 
 def _summary(solution, path: Path) -> dict[str, Any]:
@@ -292,7 +280,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     from f1_marl.games.options import GameOptions
     from f1_marl.ocp.solver import SolverOptions
 
-    say = _say(args.quiet)
+    say = progress_printer(args.quiet)
     stem = f"{args.game}_{file_part(Path(scenario.track_name).stem, 'track')}"
     if args.game == "stackelberg":
         results = [f"{stem}_{scenario.car(args.leader or scenario.cars[0].name).name}.npz"]
@@ -375,11 +363,11 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
 
 def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl replay SOLUTION``; returns the JSON summary."""
-    from f1_marl.evaluation import replay_solution
+    from f1_marl.env import replay
     from f1_marl.ocp.solution import Solution
 
     solution = Solution.load(args.solution)
-    report = replay_solution(solution)
+    report = replay.replay_solution(solution)
     report["solution"] = str(args.solution)
     if not args.json:
         print(
@@ -419,7 +407,7 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-    say = _say(args.quiet)
+    say = progress_printer(args.quiet)
     spec = load_sweep(args.spec, progress=say)
     try:
         if args.engine == "ray":
@@ -494,6 +482,3 @@ def main(argv: list[str] | None = None) -> int:
     )
     return 0 if ok else 2
 
-
-if __name__ == "__main__":
-    sys.exit(main())

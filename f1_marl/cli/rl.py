@@ -8,28 +8,12 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from f1_marl.errors import InvalidParameterError
+from f1_marl.cli.arguments import checked
+from f1_marl.cli.output import progress_printer
 from f1_marl.validation import whole_number
-
-
-def checked(check: Callable[..., Any], **limits: Any) -> Callable[[str], Any]:
-    """An argparse type: the text as a number (int for :func:`whole_number`, else
-    float), refused with argparse's usage error naming the flag unless ``check``
-    accepts it."""
-    convert = int if check is whole_number else float
-
-    def parse(text: str) -> Any:
-        try:
-            return check(convert(text), "the value", **limits)
-        except (ValueError, InvalidParameterError) as exc:
-            message = str(exc) if isinstance(exc, InvalidParameterError) else f"got {text!r}"
-            raise argparse.ArgumentTypeError(message) from None
-
-    return parse
 
 
 def _wall(text: str) -> float:
@@ -176,10 +160,9 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
             for field, flag in flags.items():
                 text = text.replace(f"train.{field}", f"{flag} (train.{field})")
             raise ConfigError(f"{args.config}: {text}") from None
-    from f1_marl.cli import _say  # the command line's progress printer
     from f1_marl.rl.train import train
 
-    say = _say(args.quiet)
+    say = progress_printer(args.quiet)
     if args.engine == "rllib":
         from f1_marl.distributed.rllib_train import train_rllib
 
@@ -191,10 +174,9 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl evaluate --policy A=SPEC ...``; returns the evaluation."""
-    from f1_marl.cli import _say  # the command line's progress printer
     from f1_marl.policy_eval import evaluate_drivers
 
-    say = _say(args.quiet)
+    say = progress_printer(args.quiet)
     scenario, _, drivers = _drivers(args, say)
     result = evaluate_drivers(
         drivers,
@@ -221,9 +203,8 @@ def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_exploit(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl exploit --car CAR --policy ...``; returns the measure."""
     from f1_marl import exploit
-    from f1_marl.cli import _say  # the command line's progress printer
 
-    say = _say(args.quiet)
+    say = progress_printer(args.quiet)
     scenario, specs, drivers = _drivers(args, say)
     if args.method == "nlp":
         result = exploit.open_loop_regret(drivers, args.car, scenario, seed=args.seed, progress=say)

@@ -13,11 +13,16 @@ equilibrium by what the finer mesh changes.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 from f1_marl.errors import SolverError
+from f1_marl.games.kkt_start import start_from_laps
+from f1_marl.games.options import GameOptions
+from f1_marl.games.response import Progress, ResponseSolvers
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.scenario import Scenario
 
@@ -58,22 +63,23 @@ def resampled(car: CarSolution, s_from: np.ndarray, s_to: np.ndarray) -> CarSolu
 
 
 def coarse_start(
+    solve: Callable[..., Solution],
     kind: str,
     scenario: Scenario,
-    options,
-    solvers,
-    progress=None,
-    **game_kwargs,
+    options: GameOptions,
+    solvers: ResponseSolvers,
+    progress: Progress | None = None,
+    **game_kwargs: Any,
 ) -> tuple[dict[str, CarSolution], dict]:
     """The start of the game ``kind`` (``nash``, ``stackelberg``) on ``scenario`` from
-    the same game on the mesh of ``options.coarse_mesh_n`` nodes: solved and verified
-    there (with ``options``, less the continuation), moved onto ``scenario``'s mesh
+    the same game on the mesh of ``options.coarse_mesh_n`` nodes: solved by ``solve``
+    (the game's own solver, ``solve(scenario, options=, progress=, raise_on_failure=,
+    **game_kwargs)``) and verified there (with ``options``, less the continuation),
+    moved onto ``scenario``'s mesh
     (:func:`resampled`), then ``options.start_sweeps`` sweeps of best responses on it
     (``solvers``, warm starts from the moved laps). Raises :class:`SolverError` when
     the coarse game is not a verified equilibrium (a start from it would carry its
     flaw). Returns the cars and a record (the coarse result, the sweeps)."""
-    from f1_marl.games.registry import solve_game
-
     t0 = time.perf_counter()
     n_fine = scenario.mesh().n
     if options.coarse_mesh_n >= n_fine:
@@ -84,8 +90,7 @@ def coarse_start(
     coarse = scenario.replace(mesh_n=options.coarse_mesh_n)
     if progress:
         progress(f"mesh continuation: the {kind} game at N = {options.coarse_mesh_n} first")
-    solution: Solution = solve_game(
-        kind,
+    solution: Solution = solve(
         coarse,
         options=replace(options, coarse_mesh_n=None),
         progress=progress,
@@ -109,8 +114,6 @@ def coarse_start(
             None,
             solution,
         )
-    from f1_marl.games.strategy import start_from_laps
-
     s_fine = scenario.mesh().s
     moved = {name: resampled(car, solution.s, s_fine) for name, car in solution.cars.items()}
     cars, sweeps = start_from_laps(scenario, moved, options, solvers)

@@ -11,9 +11,10 @@ to cooperative, non-equilibrium points (the car ahead gives up time for the car 
 from __future__ import annotations
 
 from f1_marl.games.game import GameNLP
+from f1_marl.games.kkt_start import ibr_start
 from f1_marl.games.options import GameOptions
 from f1_marl.games.response import Progress, ResponseSolvers
-from f1_marl.games.strategy import ibr_start, solve_kkt_game
+from f1_marl.games.strategy import solve_kkt_game
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.scenario import Scenario
 
@@ -53,5 +54,6 @@ def solve_nash(
         game=game,
         progress=progress,
         raise_on_failure=raise_on_failure,
+        coarse_solve=solve_nash,
         meta={},
     )

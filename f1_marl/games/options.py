@@ -7,7 +7,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from f1_marl.errors import InvalidParameterError
-from f1_marl.games.response import THOROUGH_STARTS, parse_start
+from f1_marl.games.response import THOROUGH_STARTS
+from f1_marl.games.start_kinds import parse_start
 from f1_marl.ocp.solver import SolverOptions
 from f1_marl.validation import finite_number, flag, names, positive_number, whole_number
 

@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, TypeVar
 
-from f1_marl.games.response import Attempt, parse_start
+from f1_marl.games.start_kinds import Attempt, parse_start
 from f1_marl.ocp.solution import CarSolution
 from f1_marl.ocp.solver import NlpResult
 

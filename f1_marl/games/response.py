@@ -39,15 +39,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from f1_marl.ocp.car_solver import CarSolver, StartPoint, build_key
+from f1_marl.games.parallel import fork_available, respond_each_in_parallel
+from f1_marl.games.start_kinds import SEEDED_KINDS, Attempt, parse_start
+from f1_marl.ocp.car_solver import CarSolver, StartPoint, build_key, warm_options
 from f1_marl.ocp.solution import STATE_NAMES, CarSolution
 from f1_marl.ocp.solver import NlpResult, SolverError, SolverOptions
 from f1_marl.scenario import Scenario
 
 Progress = Callable[[str], None]
-START_KINDS = ("multipliers", "primal", "solo", "follow", "noisy_solo", "noisy_primal")
-#: Starts whose number is a seed (a whole number >= 0), not a shift in metres.
-SEEDED_KINDS = ("noisy_solo", "noisy_primal")
 #: Largest lateral move of a seeded start [m], and the spacing of its random values [m].
 NOISE_AMPLITUDE_M = 1.5
 NOISE_SPACING_M = 150.0
@@ -66,27 +65,6 @@ THOROUGH_STARTS = (
     "noisy_solo:1",
     "noisy_primal:2",
 )
-
-
-@dataclass
-class Attempt:
-    """One best-response solve: where it started and what it reached."""
-
-    start: str
-    lap_s: float
-    status: str
-    iterations: int
-    converged: bool
-
-    def as_dict(self) -> dict:
-        """Plain-data form for reports."""
-        return dict(
-            start=self.start,
-            lap_s=self.lap_s,
-            status=self.status,
-            iterations=self.iterations,
-            converged=self.converged,
-        )
 
 
 @dataclass
@@ -112,8 +90,6 @@ class ResponseSolvers:
         """Build every car's best-response solver (with its warm-start variant, for the
         ``multipliers`` starts) and solo solver now: before a fork, so that the forked
         processes inherit them and none builds its own."""
-        from f1_marl.ocp.car_solver import warm_options
-
         for car in self.scenario.car_names:
             self.solver(car)._compiled(warm_options(self.options))
             if car not in self._solo_solver:
@@ -197,8 +173,6 @@ class ResponseSolvers:
         (the responses are independent: a verification's). With ``jobs`` > 1 every
         start of every car goes into one pool of processes (the same results as car by
         car, in less time: the cars' short solves fill the gaps of the long ones)."""
-        from f1_marl.games.parallel import fork_available, respond_each_in_parallel
-
         jobs = self.jobs if jobs is None else jobs
         if jobs > 1 and len(cars) * len(starts) > 1 and fork_available():
             results = respond_each_in_parallel(
@@ -273,28 +247,6 @@ class ResponseSolvers:
         """Pass one progress line to ``progress`` (if given)."""
         if self.progress:
             self.progress(text)
-
-
-def parse_start(kind: str) -> tuple[str, float]:
-    """("base", lateral shift [m]) of a start kind such as ``solo:+1.0``."""
-    base, _, shift = kind.partition(":") if isinstance(kind, str) else (kind, "", "")
-    if base not in START_KINDS or (shift and base == "multipliers"):
-        raise ValueError(
-            f"unknown start {kind!r}; known: {START_KINDS}, optionally "
-            "'primal:<metres>', 'solo:<metres>', 'follow:<metres>', "
-            "'noisy_solo:<seed>' or 'noisy_primal:<seed>'"
-        )
-    if base in SEEDED_KINDS:
-        if not shift.isdigit():
-            raise ValueError(f"start {kind!r}: the seed must be a whole number >= 0")
-        return base, float(int(shift))
-    try:
-        value = float(shift) if shift else 0.0
-    except ValueError:
-        raise ValueError(f"start {kind!r}: the shift must be a number of metres") from None
-    if not np.isfinite(value):
-        raise ValueError(f"start {kind!r}: the shift must be a finite number of metres")
-    return base, value
 
 
 def followed(current: dict[str, CarSolution], car: str, scenario: Scenario) -> CarSolution:

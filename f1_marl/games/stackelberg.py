@@ -73,5 +73,6 @@ def solve_stackelberg(
         game=game,
         progress=progress,
         raise_on_failure=raise_on_failure,
+        coarse_solve=solve_stackelberg,
         meta={"leader": leader},
     )

@@ -35,64 +35,23 @@ point, Scholtes stages, verification, repair, statistics, and the error on failu
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from f1_marl.env.replay import replay_solution
 from f1_marl.errors import SolverError
+from f1_marl.games.continuation import coarse_start
 from f1_marl.games.game import GameNLP, game_solution, run_stages
 from f1_marl.games.ibr import iterated_best_response
+from f1_marl.games.kkt_start import ibr_start
 from f1_marl.games.options import GameOptions
+from f1_marl.games.parallel import run_beside
 from f1_marl.games.repair import repaired_start
 from f1_marl.games.response import Progress, ResponseSolvers
 from f1_marl.games.verify import format_gains, judge_verification, verify_equilibrium
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.scenario import Scenario
-
-
-def ibr_start(
-    scenario: Scenario, options: GameOptions, solvers: ResponseSolvers
-) -> tuple[dict[str, CarSolution], dict]:
-    """The KKT games' start point: ``options.start_sweeps`` sweeps of iterated best
-    response from the solo laps. Returns the cars and a record of the sweeps."""
-    ibr = iterated_best_response(
-        scenario,
-        max_sweeps=options.start_sweeps,
-        solvers=solvers,
-        first_starts=options.start_first,
-        starts=options.start_later,
-        restarts=0,
-    )
-    return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"]}
-
-
-def start_from_laps(
-    scenario: Scenario,
-    cars: dict[str, CarSolution],
-    options: GameOptions,
-    solvers: ResponseSolvers,
-) -> tuple[dict[str, CarSolution], dict]:
-    """A KKT start from given laps (another case's or another mesh's equilibrium):
-    ``cars`` with ``scenario``'s vehicle parameters, answered by ``options.start_sweeps``
-    sweeps of best responses in ``scenario`` (warm starts from those laps: their
-    multipliers where they fit, else their primal values). Returns the cars and a
-    record of the sweeps."""
-    from dataclasses import replace
-
-    missing = sorted(set(scenario.car_names) - set(cars))
-    if missing:
-        raise ValueError(f"start laps: no lap of car(s) {missing}")
-    laps = {n: replace(cars[n], params=scenario.car(n).params) for n in scenario.car_names}
-    ibr = iterated_best_response(
-        scenario,
-        start=laps,
-        max_sweeps=options.start_sweeps,
-        solvers=solvers,
-        starts=("multipliers", "primal"),
-        restarts=0,
-    )
-    return ibr.cars, {"ibr_status": ibr.status, "history": ibr.meta["history"]}
-
 
 #: status of a Nash solution taken from a repair's fixed point of best responses
 FIXED_POINT = "best_response_fixed_point"
@@ -154,14 +113,12 @@ def fixed_point_solution(
 
 def replay_check(solution: Solution) -> dict:
     """Whether ``solution`` replays in the environment as the solver computed it
-    (:func:`f1_marl.evaluation.replay_solution`'s ``consistent``: laps within 1 ms, no
+    (:func:`f1_marl.env.replay.replay_solution`'s ``consistent``: laps within 1 ms, no
     projection, off-track or collision step), with the largest lap-time error [s] and
     the projected steps. A fixed point of best responses is mutually consistent only
     to the polish's tolerance, not to IPOPT's: where the car behind follows closely
     through a chicane the open-loop replay amplifies a 1e-5 difference in its wake
     into a spin (Monza, N = 250, B 1 MJ, 2026-12-18), so the replay is checked."""
-    from f1_marl.evaluation import replay_solution
-
     replay = replay_solution(solution)
     error = replay["max_abs_lap_time_error_s"]
     return {
@@ -187,6 +144,7 @@ def solve_kkt_game(
     progress: Progress | None,
     raise_on_failure: bool,
     meta: dict,
+    coarse_solve: Callable[..., Solution],
 ) -> Solution:
     """Solve the KKT game with ``leaders`` primal and ``followers`` (default: the other
     cars) as KKT blocks, by the sequence of the module docstring.
@@ -195,7 +153,9 @@ def solve_kkt_game(
     messages; ``leader_bound`` [s] bounds the single leader's lap time (refined
     Stackelberg); ``meta`` seeds the solution's metadata. Raises :class:`SolverError`
     with IPOPT's status and the last iterate (``error.solution``) if the final stage
-    does not converge and ``raise_on_failure``.
+    does not converge and ``raise_on_failure``. ``coarse_solve`` is the game's own
+    solver (``solve_nash``, ``solve_stackelberg``), called on the coarse mesh of the
+    continuation (``options.coarse_mesh_n``).
     """
     t0 = time.perf_counter()
     solvers = solvers or ResponseSolvers(scenario, options.car_solver, progress, options.jobs)
@@ -217,10 +177,10 @@ def solve_kkt_game(
 
         def start_point() -> tuple[dict[str, CarSolution], dict, dict[str, CarSolution]]:
             if options.coarse_mesh_n is not None and leader_bound is None:
-                from f1_marl.games.continuation import coarse_start
-
                 leader = {"leader": leaders[0]} if kind == "stackelberg" else {}
-                cars, record = coarse_start(kind, scenario, options, solvers, progress, **leader)
+                cars, record = coarse_start(
+                    coarse_solve, kind, scenario, options, solvers, progress, **leader
+                )
             else:
                 cars, record = ibr_start(scenario, options, solvers)
             return cars, record, solvers.solo_laps
@@ -230,8 +190,6 @@ def solve_kkt_game(
             # this one builds the game NLP: on 2 cores the build fills the pool's idle
             # time. The child inherits the car solvers, built first; its solo laps come
             # back with the start.
-            from f1_marl.games.parallel import run_beside
-
             solvers.build_all()
             start, meta["start"], solo = run_beside(start_point, build)
             solvers.adopt_solo_laps(solo)

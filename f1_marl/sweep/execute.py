@@ -114,7 +114,7 @@ def neighbour_start(
     """The KKT start of ``case`` from its verified neighbour's solution
     (``case.start_from``, relative to ``out_dir``), by
     :func:`f1_marl.games.strategy.start_from_laps`. Returns the cars and a record."""
-    from f1_marl.games.strategy import start_from_laps
+    from f1_marl.games.kkt_start import start_from_laps
     from f1_marl.ocp.solution import Solution
 
     path = inside(out_dir, case.start_from)

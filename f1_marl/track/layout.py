@@ -16,11 +16,11 @@ import numpy as np
 
 from f1_marl._paths import data_dir
 from f1_marl.errors import TrackFormatError
-from f1_marl.physics.aero_modes import check_straight_zones
 from f1_marl.track.files import read_track_text
 from f1_marl.track.limits import MAX_CURVATURE, MAX_LAP_LENGTH
 from f1_marl.track.model import Track
 from f1_marl.track.pipeline import LAYOUT_SMOOTHING, Where, build_track
+from f1_marl.track.zones import check_straight_zones
 
 try:
     import tomllib
