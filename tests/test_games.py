@@ -341,7 +341,8 @@ def test_follow_start_and_the_fallback_when_no_start_converges(scenario, solvers
 
     monkeypatch.setattr(type(solvers), "respond_here", failing_first)
     best, _, _ = solvers.respond("B", solo, starts=("solo",), jobs=1)
-    assert calls == [("solo",), tuple(solvers.fallback_starts)] and best is not None
+    fallback = tuple(s for s in solvers.fallback_starts if s != "solo")  # not tried twice
+    assert calls == [("solo",), fallback] and best is not None
 
 
 def test_verified_fixed_point_is_the_result_when_the_kkt_solve_from_it_is_not(

@@ -115,7 +115,7 @@ mesh_n = 60
 [[case]]
 name = "energy"
 gap = 0.1
-B.dE_b_target = -1.0e6
+B.dE_b_target = -1.5e6
 """
 STORED = {"nash": ("nash", None), "stackelberg_A_leads": ("stackelberg", "A"),
           "stackelberg_B_leads": ("stackelberg", "B")}
@@ -127,17 +127,17 @@ def study_dir(tmp_path_factory):
     coarse overtake case run by the sweep runner."""
     folder = tmp_path_factory.mktemp("study")
     out = folder / "out"
-    (out / "cases").mkdir(parents=True)
+    spec_path = folder / "overtake.toml"
+    spec_path.write_text(OVERTAKE)
+    # the sweep first: a sweep refuses a folder whose records hold cases it does not have
+    summary = run_sweep(load_sweep(spec_path), out, jobs=1, progress=None)
+    assert (summary["done"], summary["failed"]) == (1, 0), json.dumps(summary)
     for stem in STORED:
         sol = Solution.load(ROOT / "baselines" / f"{stem}.npz")
         path = sol.save(out / "cases" / f"{stem}.npz")
         append_jsonl(out / "results.jsonl", {
             "case": stem, "game": sol.kind, "leader": sol.meta.get("leader"),
             "solution": str(path.relative_to(out)), **solution_figures(sol, 1e-3)})
-    spec_path = folder / "overtake.toml"
-    spec_path.write_text(OVERTAKE)
-    summary = run_sweep(load_sweep(spec_path), out, jobs=1, progress=None)
-    assert (summary["done"], summary["failed"]) == (1, 0), json.dumps(summary)
     return out
 
 
@@ -153,7 +153,7 @@ def test_mirror_error_of_swapped_cars():
 def test_coarse_game_where_b_overtakes(study_dir):
     data = report.energy_study(study_dir)
     energy = next(c for c in data["cases"] if c["case"] == "energy")
-    assert energy["dE_b_target_B_J"] == -1.0e6
+    assert energy["dE_b_target_B_J"] == -1.5e6
     assert energy["last_overtake_s"] is not None and energy["B_finishes_ahead"]
     assert energy["overtakes"][-1]["by"] == "B"
     sol = Solution.load(study_dir / "cases" / "energy.npz")

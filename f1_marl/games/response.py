@@ -76,8 +76,10 @@ class ResponseSolvers:
     options: SolverOptions = field(default_factory=SolverOptions)
     progress: Progress | None = None
     jobs: int = 1  # processes for the starts of one response (f1_marl.games.parallel)
-    #: starts tried when none of a response's own starts converged (see ``follow``)
-    fallback_starts: Sequence[str] = ("follow:+2.5", "follow:-2.5")
+    #: starts tried when none of a response's own starts converged: the other car's line
+    #: either side (see ``follow``), the solo lap and a seeded line of it (a car ahead
+    #: whose warm starts all end infeasible once the car behind passes, IBR at N = 60)
+    fallback_starts: Sequence[str] = ("follow:+2.5", "follow:-2.5", "solo", "noisy_solo:1")
     #: compiled solvers by :func:`~f1_marl.ocp.car_solver.build_key`: a car whose NLP is
     #: another's (identical cars; cars that differ only in battery or energy target)
     #: shares its build; a sweep worker passes one dict to all its cases
