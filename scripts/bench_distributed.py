@@ -4,7 +4,7 @@
   wall time by stable-baselines3 (:func:`f1_marl.rl.train.train`) and by RLlib
   (:func:`f1_marl.distributed.rllib_train.train_rllib`, ``--env-runners`` runners);
   end-to-end agent-steps/s of each, and both saved policies evaluated by the same
-  harness (:func:`f1_marl.policy_eval.evaluate_drivers`, ``--episodes`` seeded races).
+  harness (:func:`f1_marl.drivers.policy_eval.evaluate_drivers`, ``--episodes`` seeded races).
 * ``--part sweep``: one sweep file (default ``envs/studies/smoke.toml``) as Ray tasks on
   a local Ray cluster of 1 CPU and then of 2 CPUs (fresh output folders); wall times
   and the speed-up.
@@ -42,8 +42,8 @@ def uptime() -> str:
 def bench_rl(args: argparse.Namespace) -> str:
     """SB3 and RLlib for the same wall time; markdown block."""
     from f1_marl.distributed.rllib_train import RLlibSettings, train_rllib
-    from f1_marl.policy_eval import evaluate_drivers
-    from f1_marl.policy_specs import resolve_all
+    from f1_marl.drivers.policy_eval import evaluate_drivers
+    from f1_marl.drivers.specs import resolve_all
     from f1_marl.rl.config import load_config
     from f1_marl.rl.saved import read_scenario
     from f1_marl.rl.train import train
@@ -88,7 +88,8 @@ def bench_rl(args: argparse.Namespace) -> str:
              if len(rate) == 2 else "")
     return (run_header("scripts/bench_distributed.py", sys.argv[1:]) + "\n\n"
             + "\n".join(table) + f"\n\n{ratio}Evaluation: "
-            f"{args.episodes} seeded episodes each, `f1_marl.policy_eval.evaluate_drivers`.")
+            f"{args.episodes} seeded episodes each, "
+            "`f1_marl.drivers.policy_eval.evaluate_drivers`.")
 
 
 def _warm(seconds: float) -> int:

@@ -22,10 +22,10 @@ import time
 import numpy as np
 
 from f1_marl.benchmarking import machine_line
+from f1_marl.drivers.policies import CenterlinePolicy
+from f1_marl.drivers.policy_eval import evaluate_drivers
+from f1_marl.drivers.specs import resolve_all
 from f1_marl.env.vec_env import F1VecEnv
-from f1_marl.policies import CenterlinePolicy
-from f1_marl.policy_eval import evaluate_drivers
-from f1_marl.policy_specs import resolve_all
 from f1_marl.rl.actions import LineLaw, to_env_actions
 from f1_marl.rl.vec_eval import evaluate_vec
 from f1_marl.scenario import load_scenario

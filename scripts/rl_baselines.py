@@ -23,12 +23,13 @@ import time
 from pathlib import Path
 
 from f1_marl.benchmarking import refresh_docs
-from f1_marl.exploit import ExploitError, approximate_exploitability, open_loop_regret
+from f1_marl.drivers.exploit import ExploitError, open_loop_regret
+from f1_marl.drivers.policies import load_baseline, start_of
+from f1_marl.drivers.policy_eval import evaluate_drivers, race_once
+from f1_marl.drivers.specs import resolve_all
 from f1_marl.fileio import atomic_write_text, dumps_strict
-from f1_marl.policies import load_baseline, start_of
-from f1_marl.policy_eval import evaluate_drivers, race_once
-from f1_marl.policy_specs import resolve_all
 from f1_marl.rl.curves import plot_against_solution
+from f1_marl.rl.exploit import approximate_exploitability
 from f1_marl.rl.saved import read_meta, read_scenario
 from f1_marl.scenario import load_scenario
 

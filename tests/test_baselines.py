@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from f1_marl.drivers.policies import baseline_names, load_baseline
 from f1_marl.env.replay import replay_solution
-from f1_marl.policies import baseline_names, load_baseline
 from f1_marl.scenario import load_scenario
 
 

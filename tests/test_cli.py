@@ -147,7 +147,7 @@ def test_track_out_is_checked(tmp_path, capsys):
 def test_replay_of_broken_files_is_one_clear_error(tmp_path, capsys):
     import numpy as np
 
-    from f1_marl.policies import load_baseline
+    from f1_marl.drivers.policies import load_baseline
 
     good = load_baseline("nash").save(tmp_path / "good.npz")
     with np.load(good) as data:
@@ -181,7 +181,7 @@ def test_replay_of_broken_files_is_one_clear_error(tmp_path, capsys):
 
 def test_cli_json_never_prints_nan(tmp_path, capsys, monkeypatch):
     import f1_marl.env.replay
-    from f1_marl.policies import load_baseline
+    from f1_marl.drivers.policies import load_baseline
 
     path = load_baseline("nash").save(tmp_path / "nash.npz")
 

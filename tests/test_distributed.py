@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_import_f1_marl_does_not_import_ray():
     code = (
         "import sys, f1_marl, f1_marl.cli, f1_marl.sweep, f1_marl.distributed, "
-        "f1_marl.distributed.cluster, f1_marl.distributed.sweep, f1_marl.policy_specs\n"
+        "f1_marl.distributed.cluster, f1_marl.distributed.sweep, f1_marl.drivers.specs\n"
         "bad = sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.'))\n"
         "assert not bad, bad\n"
     )
@@ -273,7 +273,7 @@ def test_rllib_config_errors_name_file_and_field(tmp_path):
 
 
 def test_rllib_spec_names_a_missing_or_foreign_folder(tmp_path):
-    from f1_marl.policy_specs import PolicySpecError, resolve
+    from f1_marl.drivers.specs import PolicySpecError, resolve
     from f1_marl.rl.saved import ModelFolderError
     from f1_marl.scenario import load_scenario
 

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 import f1_marl
+from f1_marl.drivers.policies import CenterlinePolicy
 from f1_marl.env import F1RacingEnv, Penalties, parallel_env
 from f1_marl.env.spaces import observe_batch, observe_race
 from f1_marl.errors import EnvArgumentError, ResetNeededError
@@ -30,7 +31,6 @@ from f1_marl.physics import (
     propulsive_power,
     split_longitudinal_force,
 )
-from f1_marl.policies import CenterlinePolicy
 from f1_marl.sim import initial_state, scalar
 
 COARSE = {"mesh_n": 120}

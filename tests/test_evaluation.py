@@ -8,10 +8,10 @@ import math
 import pytest
 
 from f1_marl.cli import main
-from f1_marl.exploit import ExploitError, open_loop_regret
-from f1_marl.policies import load_baseline
-from f1_marl.policy_eval import ci95, evaluate_drivers
-from f1_marl.policy_specs import PolicySpecError, parse_spec, resolve, resolve_all, solution_key
+from f1_marl.drivers.exploit import ExploitError, open_loop_regret
+from f1_marl.drivers.policies import load_baseline
+from f1_marl.drivers.policy_eval import ci95, evaluate_drivers
+from f1_marl.drivers.specs import PolicySpecError, parse_spec, resolve, resolve_all, solution_key
 from f1_marl.scenario import load_scenario
 
 

@@ -192,7 +192,7 @@ def test_2026_scenarios_load():
 
 
 def _drive_lap(env, scenario, gap_s):
-    from f1_marl.policies import CenterlinePolicy
+    from f1_marl.drivers.policies import CenterlinePolicy
 
     policies = {a: CenterlinePolicy(scenario, a) for a in env.possible_agents}
     obs, infos = env.reset(seed=0, options={"start": {"A": {"t": 0.0}, "B": {"t": gap_s}}})

@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from f1_marl.drivers.policies import CenterlinePolicy
+from f1_marl.drivers.policy_eval import evaluate_drivers
+from f1_marl.drivers.specs import resolve_all
 from f1_marl.errors import InvalidParameterError
 from f1_marl.physics.powertrain import fuel_and_brake_for
-from f1_marl.policies import CenterlinePolicy
-from f1_marl.policy_eval import evaluate_drivers
-from f1_marl.policy_specs import resolve_all
 from f1_marl.scenario import load_scenario
 from f1_marl.track.racing_line import min_curvature_line, reference_line
 

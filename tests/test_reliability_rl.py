@@ -150,7 +150,7 @@ def test_torn_model_folder_files_are_named(run, tmp_path):
 
 
 def test_a_model_on_another_scenario(run, tmp_path, capsys):
-    from f1_marl.policy_specs import PolicySpecError, resolve
+    from f1_marl.drivers.specs import PolicySpecError, resolve
     from f1_marl.scenario import load_scenario
 
     base = load_scenario("default", mesh_n=40)
@@ -195,7 +195,7 @@ def test_train_flags_are_checked_by_name(tmp_path, argv, flag, capsys):
 
 
 def test_exploit_library_refuses_no_seeds_and_bad_steps():
-    from f1_marl.exploit import approximate_exploitability
+    from f1_marl.rl.exploit import approximate_exploitability
     from f1_marl.scenario import load_scenario
 
     scenario = load_scenario("default", mesh_n=40)

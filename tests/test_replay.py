@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from f1_marl import load_scenario
+from f1_marl.drivers.evaluation import evaluate_policies
+from f1_marl.drivers.policies import CenterlinePolicy, ReplayPolicy, start_of
 from f1_marl.env.replay import replay_solution
-from f1_marl.evaluation import evaluate_policies
 from f1_marl.games.single import best_response, solve_single
 from f1_marl.ocp.solver import SolverOptions
-from f1_marl.policies import CenterlinePolicy, ReplayPolicy, start_of
 
 N = 120  # mesh nodes of the shared scenario fixture (tests/conftest.py)
 

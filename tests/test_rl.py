@@ -13,12 +13,11 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from f1_marl.cli import main  # noqa: E402
+from f1_marl.drivers.policies import ReplayPolicy, load_baseline, start_of  # noqa: E402
+from f1_marl.drivers.policy_eval import evaluate_drivers  # noqa: E402
+from f1_marl.drivers.specs import PolicySpecError, batched_drivers, resolve_all  # noqa: E402
 from f1_marl.env.parallel import F1RacingEnv  # noqa: E402
 from f1_marl.env.vec_env import F1VecEnv  # noqa: E402
-from f1_marl.exploit import approximate_exploitability  # noqa: E402
-from f1_marl.policies import ReplayPolicy, load_baseline, start_of  # noqa: E402
-from f1_marl.policy_eval import evaluate_drivers  # noqa: E402
-from f1_marl.policy_specs import PolicySpecError, batched_drivers, resolve_all  # noqa: E402
 from f1_marl.rl.actions import to_env_actions  # noqa: E402
 from f1_marl.rl.config import (  # noqa: E402
     ConfigError,
@@ -26,6 +25,7 @@ from f1_marl.rl.config import (  # noqa: E402
     config_to_toml,
     load_config,
 )
+from f1_marl.rl.exploit import approximate_exploitability  # noqa: E402
 from f1_marl.rl.saved import LearnedPolicy, load_model, read_meta  # noqa: E402
 from f1_marl.rl.train import CHECKPOINT, train  # noqa: E402
 from f1_marl.scenario import load_scenario  # noqa: E402
@@ -248,8 +248,8 @@ def test_cli_train_and_evaluate_a_saved_model(tmp_path, capsys) -> None:
 
 def test_import_f1_marl_does_not_import_torch() -> None:
     code = (
-        "import sys, f1_marl, f1_marl.cli, f1_marl.policy_specs, f1_marl.policy_eval, "
-        "f1_marl.exploit, f1_marl.rl.config; assert 'torch' not in sys.modules, 'torch'"
+        "import sys, f1_marl, f1_marl.cli, f1_marl.drivers.specs, f1_marl.drivers.policy_eval, "
+        "f1_marl.drivers.exploit, f1_marl.rl.config; assert 'torch' not in sys.modules, 'torch'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 

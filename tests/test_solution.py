@@ -13,10 +13,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from f1_marl.drivers.policies import load_baseline
 from f1_marl.env.replay import replay_solution
 from f1_marl.errors import SolutionFormatError
 from f1_marl.ocp.solution import Solution
-from f1_marl.policies import load_baseline
 from f1_marl.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -365,7 +365,7 @@ def test_garbled_zip_directory_fields(baseline_file, tmp_path, offset, value, me
 
 
 def test_stored_baselines_carry_their_track_geometry():
-    from f1_marl.policies import baseline_names
+    from f1_marl.drivers.policies import baseline_names
 
     mesh = load_scenario("default").mesh()
     for name in baseline_names():

@@ -61,7 +61,7 @@ def test_batched_torchrl_env_passes_the_spec_checks_and_matches_the_vec_env() ->
 
 def test_batched_torchrl_env_with_an_opponent_driven_inside() -> None:
     from f1_marl import load_scenario
-    from f1_marl.policy_specs import batched_drivers
+    from f1_marl.drivers.specs import batched_drivers
 
     scenario = load_scenario("default", **COARSE)
     env = F1TorchRLEnv(scenario, 2, seed=0, opponents=batched_drivers({"A": "random:1"}, scenario))

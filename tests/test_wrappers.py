@@ -9,9 +9,9 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import f1_marl.env  # noqa: F401  (registers f1_marl/SingleCar-v0)
 from f1_marl import load_scenario
+from f1_marl.drivers.policies import ModelPolicy, RandomPolicy
 from f1_marl.env import SINGLE_CAR_ID, SingleCarEnv, parallel_env
 from f1_marl.errors import EnvArgumentError, ResetNeededError
-from f1_marl.policies import ModelPolicy, RandomPolicy
 
 pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO  # noqa: E402

@@ -110,7 +110,7 @@ def check_exploit_arguments(parser: argparse.ArgumentParser, args: argparse.Name
 
 
 def _drivers(args: argparse.Namespace, say):
-    from f1_marl.policy_specs import resolve_all
+    from f1_marl.drivers.specs import resolve_all
     from f1_marl.scenario import load_scenario
 
     folder = Path(args.scenario)
@@ -174,7 +174,7 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl evaluate --policy A=SPEC ...``; returns the evaluation."""
-    from f1_marl.policy_eval import evaluate_drivers
+    from f1_marl.drivers.policy_eval import evaluate_drivers
 
     say = progress_printer(args.quiet)
     scenario, _, drivers = _drivers(args, say)
@@ -202,7 +202,7 @@ def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_exploit(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl exploit --car CAR --policy ...``; returns the measure."""
-    from f1_marl import exploit
+    from f1_marl.drivers import exploit
 
     say = progress_printer(args.quiet)
     scenario, specs, drivers = _drivers(args, say)
@@ -210,7 +210,9 @@ def cmd_exploit(args: argparse.Namespace) -> dict[str, Any]:
         result = exploit.open_loop_regret(drivers, args.car, scenario, seed=args.seed, progress=say)
         label = "open-loop regret"
     else:
-        result = exploit.approximate_exploitability(
+        from f1_marl.rl.exploit import approximate_exploitability  # torch, SB3
+
+        result = approximate_exploitability(
             drivers,
             args.car,
             scenario,

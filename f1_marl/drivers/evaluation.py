@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from f1_marl.policies import Policy
+from f1_marl.drivers.policies import Policy
 from f1_marl.scenario import Scenario
 
 
@@ -23,13 +23,13 @@ def evaluate_policies(
     ``seed``, ``seed + 1``, ...) in :class:`F1RacingEnv` (``env_kwargs`` passed on,
     ``reset_options["start"]`` fixing cars' starts, e.g. a replayed solution's).
 
-    The metrics of :func:`f1_marl.policy_eval.evaluate_drivers` (per car
+    The metrics of :func:`f1_marl.drivers.policy_eval.evaluate_drivers` (per car
     ``finish_rate``, ``mean_lap_time_s``, ``wins``, ``mean_gap_to_leader_s``,
     ``mean_return``, ``retired``, ...; ``episodes`` and ``winners``), without the
     equilibrium reference.
     """
-    from f1_marl.policy_eval import evaluate_drivers
-    from f1_marl.policy_specs import Driver
+    from f1_marl.drivers.policy_eval import evaluate_drivers
+    from f1_marl.drivers.specs import Driver
     from f1_marl.scenario import load_scenario
 
     scenario = load_scenario(scenario)

@@ -1,7 +1,7 @@
 """Policies raced against each other: the benchmark's per-car metrics, with 95 %
 confidence intervals, next to the equilibria of the scenario.
 
-:func:`evaluate_drivers` races resolved drivers (:mod:`f1_marl.policy_specs`) for K
+:func:`evaluate_drivers` races resolved drivers (:mod:`f1_marl.drivers.specs`) for K
 seeded episodes of :class:`~f1_marl.env.F1RacingEnv` (one lap, the env's default rules:
 leaving the track or a collision retires the car). Replayed solutions start at their
 own start state, every other car at a start drawn by ``reset(seed)`` from the
@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from scipy import stats as sps
 
+from f1_marl.drivers.specs import Driver, Progress, describe
 from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.physics import CONTROL_NAMES, STATE_NAMES
-from f1_marl.policy_specs import Driver, Progress, describe
 from f1_marl.scenario import Scenario
 
 #: A car is "in the wake" on a step where the drag reduction it feels exceeds this.
@@ -224,7 +224,7 @@ def _add_reference(cars: dict[str, dict], scenario: Scenario, progress: Progress
     """Each car's solo lap (solved once and cached) and Nash lap (when stored or
     cached: a Nash solve takes minutes, ``--policy CAR=nash`` once caches it), and the
     gaps of the driven lap to them."""
-    from f1_marl.policy_specs import replayed_solution
+    from f1_marl.drivers.specs import replayed_solution
 
     for car, entry in cars.items():
         lap = entry["mean_lap_time_s"]

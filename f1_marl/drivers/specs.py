@@ -8,7 +8,7 @@ spec                      driver
 ``stackelberg:CAR``       the Stackelberg game with CAR leading, replayed
 ``refined:CAR``           the refined Stackelberg game (algorithm 1) with CAR leading
 ``single``                the car's solo optimum (minimum lap alone) replayed
-``centerline``            the scripted :class:`~f1_marl.policies.CenterlinePolicy`
+``centerline``            the scripted :class:`~f1_marl.drivers.policies.CenterlinePolicy`
 ``racingline``            the same scripted driver on the minimum-curvature line
 ``random`` / ``random:S``  uniform random normalized actions (seed S)
 ``ppo:PATH`` / ``sac:PATH``  a saved model folder (:mod:`f1_marl.rl.saved`)
@@ -35,9 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from f1_marl.errors import F1MarlError
-from f1_marl.ocp.solution import Solution
-from f1_marl.policies import (
+from f1_marl.drivers.policies import (
     CenterlinePolicy,
     Policy,
     RandomPolicy,
@@ -46,6 +44,8 @@ from f1_marl.policies import (
     load_baseline,
     start_of,
 )
+from f1_marl.errors import F1MarlError
+from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario, scenario_to_dict
 
 SPEC_KINDS = (

@@ -11,11 +11,11 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl.drivers.policies import ReplayPolicy, start_of
 from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.errors import F1MarlError, SolutionFormatError
 from f1_marl.ocp.solution import Solution
 from f1_marl.physics import STATE_NAMES
-from f1_marl.policies import ReplayPolicy, start_of
 from f1_marl.scenario import Scenario
 
 #: Replay consistency thresholds of the tests (and of ``consistent`` in the result).

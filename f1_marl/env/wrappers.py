@@ -14,12 +14,12 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from f1_marl.drivers.policies import CenterlinePolicy, Policy, ReplayPolicy, start_of
 from f1_marl.env.numeric_infos import INFO_LAYOUTS
 from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.env.rules import SCENARIO_KEYS, check_choice, check_reset_options, check_seed
 from f1_marl.errors import ResetNeededError
 from f1_marl.ocp.solution import Solution
-from f1_marl.policies import CenterlinePolicy, Policy, ReplayPolicy, start_of
 from f1_marl.scenario import Scenario, load_scenario
 
 SINGLE_CAR_ID = "f1_marl/SingleCar-v0"
@@ -30,7 +30,7 @@ class SingleCarEnv(gymnasium.Env):
 
     The race of :class:`~f1_marl.env.F1RacingEnv` seen by one car, ``agent`` (default:
     the scenario's last car, which starts behind), with every other car driven by a
-    policy (:mod:`f1_marl.policies`). Observation, action space (normalized by
+    policy (:mod:`f1_marl.drivers.policies`). Observation, action space (normalized by
     default, ``action_mode="physical"`` for SI controls), reward and infos are that
     car's; the episode ends when that car's race ends (finish, retirement, or the
     ``max_steps`` truncation), whatever the others do; stepping after that (or before
@@ -39,10 +39,10 @@ class SingleCarEnv(gymnasium.Env):
 
     ## Opponents
 
-    * ``"centerline"`` (default): :class:`~f1_marl.policies.CenterlinePolicy` for each
+    * ``"centerline"`` (default): :class:`~f1_marl.drivers.policies.CenterlinePolicy` for each
       other car (scripted, deterministic);
     * a :class:`~f1_marl.ocp.solution.Solution`: its controls replayed for each other
-      car (:class:`~f1_marl.policies.ReplayPolicy`), started at the solution's start
+      car (:class:`~f1_marl.drivers.policies.ReplayPolicy`), started at the solution's start
       state; the scenario defaults to the solution's;
     * a mapping car -> policy.
 

@@ -16,7 +16,7 @@ car's own raw observation. Why: the env's lateral action steers relative to the
 centerline's heading, so a wide line takes a long coordinated sequence of lateral
 actions that a Gaussian policy rarely explores; a target position is one action held.
 ``"racing"``: three RESIDUAL actions around the scripted ``racingline`` driver
-(:class:`f1_marl.policies.CenterlinePolicy` on the minimum-curvature line): a speed
+(:class:`f1_marl.drivers.policies.CenterlinePolicy` on the minimum-curvature line): a speed
 residual r (the speed goal is v_ref (1 + ``RACING_SPEED_RANGE`` r) with v_ref that
 driver's planned speed at the next node, reached by its longitudinal law: the
 propulsive power that gets there in one step, split into fuel and brake),
@@ -42,17 +42,17 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GAP_SCALE, V_SCALE
-from f1_marl.errors import F1MarlError
-from f1_marl.physics import centerline_speed, external_power, mguk_mech_power
-from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
-from f1_marl.policies import (
+from f1_marl.drivers.policies import (
     CLOSE_GAP_S,
     CLOSE_SPEED,
     CLOSE_WIDTHS,
     RACING_LINE_MARGIN_M,
     line_feedback,
 )
+from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GAP_SCALE, V_SCALE
+from f1_marl.errors import F1MarlError
+from f1_marl.physics import centerline_speed, external_power, mguk_mech_power
+from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
 from f1_marl.rl.config import ACTION_MAPS
 from f1_marl.sim.core import mguk_dc_from_normalized, normalized_from_fuel_and_brake
 
@@ -137,7 +137,7 @@ class Reference:
     @classmethod
     def for_car(cls, scenario, car: str) -> Reference:
         """The reference of ``car`` in ``scenario`` (its scripted racing-line plan)."""
-        from f1_marl.policies import CenterlinePolicy
+        from f1_marl.drivers.policies import CenterlinePolicy
 
         driver = CenterlinePolicy(
             scenario, car, line="min-curvature", margin=RACING_LINE_MARGIN_M, offset=None
@@ -169,7 +169,7 @@ class LineLaw:
     place in it (both read from the observation's room to the limits at preview 0 m),
     the target T in [-1, 1] is the offset error e = (T + 1)/2 W - q [m] (positive:
     towards +y, the right). The law is the critically damped spatial feedback of
-    :class:`f1_marl.policies.CenterlinePolicy` on top of the centerline's own lateral
+    :class:`f1_marl.drivers.policies.CenterlinePolicy` on top of the centerline's own lateral
     acceleration (the env adds v v_c gamma itself):
     a_fb = v^2 (e / L - 2 phi) / L [m/s^2], i.e. a heading rate that closes the heading
     onto phi_des = e / (2 L) over the preview distance L; lateral = a_fb / g clipped

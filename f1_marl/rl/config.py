@@ -4,7 +4,7 @@ A config file has a ``[train]`` table (what to train, on what, for how long), an
 algorithm table (``[ppo]`` or ``[sac]``: keyword arguments of the stable-baselines3
 constructor, ``net_arch`` and ``log_std_init`` going into ``policy_kwargs``) and, for a
 learner against fixed drivers, an ``[opponents]`` table ``car = "SPEC"`` (policy specs,
-:mod:`f1_marl.policy_specs`). This module imports neither torch nor SB3.
+:mod:`f1_marl.drivers.specs`). This module imports neither torch nor SB3.
 """
 
 from __future__ import annotations

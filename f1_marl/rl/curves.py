@@ -80,7 +80,7 @@ def plot_against_solution(
     runs: dict, solution, mesh_s: np.ndarray, path: str | Path, *, label: str = "policy"
 ) -> dict[str, list[dict]]:
     """Save speed, lateral offset and time lost against ``solution`` along the lap for
-    every car of ``runs`` (``{car: CarRun}`` from :func:`f1_marl.policy_eval.race_once`);
+    every car of ``runs`` (``{car: CarRun}`` from :func:`f1_marl.drivers.policy_eval.race_once`);
     returns each car's :func:`loss_by_segment`."""
     import matplotlib
 

@@ -81,7 +81,7 @@ def make_vec_env(
     """The batched env of the run: every car a learner row, or, with opponents, only
     the learner's cars as rows (the others driven inside the env)."""
     if cfg.opponents:
-        from f1_marl.policy_specs import batched_drivers
+        from f1_marl.drivers.specs import batched_drivers
 
         drivers = batched_drivers(cfg.opponents, scenario)
         return F1VecEnv(scenario, n_races, seed=seed, opponents=drivers, **kwargs)
