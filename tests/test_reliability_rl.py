@@ -212,3 +212,26 @@ def test_force_is_for_sb3_only(tmp_path, capsys):
     assert main(["train", str(config), "--out", str(tmp_path / "o"), "--engine", "rllib",
                  "--force"]) == 1
     assert "--force: only for --engine sb3" in capsys.readouterr().err
+
+
+def test_rllib_resume_refuses_changed_rllib_settings(tmp_path):
+    """The RLlib engine's --resume compares the [rllib] table with the run's config.toml
+    (issue 21, as the SB3 engine does for its fields); no Ray needed to check it."""
+    import shutil
+    from pathlib import Path
+
+    from f1_marl.distributed.rllib_train import (
+        RLlibSettings,
+        _check_resume_settings,
+        load_rllib_config,
+    )
+
+    smoke = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "rllib-smoke.toml"
+    shutil.copy(smoke, tmp_path / "config.toml")
+    _, saved = load_rllib_config(smoke)
+    _check_resume_settings(saved, tmp_path)  # the run's own settings: resumed
+    changed = RLlibSettings(policies="per_car" if saved.policies == "shared" else "shared",
+                            env_runners=saved.env_runners + 1)
+    with pytest.raises(ConfigError, match=r"rllib\.policies: .* -> .*rllib\.env_runners"):
+        _check_resume_settings(changed, tmp_path)
+    _check_resume_settings(changed, tmp_path / "empty")  # nothing saved yet: nothing to compare

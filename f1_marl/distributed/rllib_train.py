@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 from f1_marl.distributed.rllib_policy import ALGO, MODULES_DIR, SCALE_FILE, RLlibPolicy
-from f1_marl.fileio import atomic_path, atomic_write_text
+from f1_marl.errors import OutputPathError
+from f1_marl.fileio import atomic_path, atomic_write_text, folder_lock
 from f1_marl.rl.config import (
     ConfigError,
     TrainConfig,
@@ -214,16 +215,54 @@ def train_rllib(
     Ctrl-C saves the checkpoint and the policy. Returns the summary: ``policy`` (the
     folder, for ``rllib:PATH``), ``steps`` (agent steps), ``iterations``, ``wall_s``,
     ``steps_per_s``, ``interrupted``, ``policies`` (car -> module), ``eval``."""
-    from f1_marl.distributed.cluster import connected, import_ray
+    from f1_marl.distributed.cluster import import_ray
 
     import_ray()  # a clear error where the 'distributed' extra is missing
-    import torch
-
-    from f1_marl.distributed.rllib_env import env_config, observation_stats
-    from f1_marl.rl.train import prepare_run_folder, train_scenario
+    from f1_marl.rl.train import check_resume_config, prepare_run_folder
 
     out = Path(out)
-    ckpt = prepare_run_folder(out, resume)
+    if out.exists() and not out.is_dir():
+        raise OutputPathError(f"{out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, "f1-marl train, rllib"):
+        if resume:
+            check_resume_config(cfg, out)
+            _check_resume_settings(settings, out)
+        ckpt = prepare_run_folder(out, resume)
+        return _train_rllib(cfg, settings, out, ckpt, resume, address, progress)
+
+
+def _check_resume_settings(settings: RLlibSettings, out: Path) -> None:
+    """Refuse a resume whose ``[rllib]`` settings differ from the run's (its
+    ``config.toml``), naming each: they change the policies being trained."""
+    saved = out / CONFIG_FILE
+    if not saved.is_file():
+        return  # a checkpoint with no saved config yet (interrupted before the first save)
+    _, old = load_rllib_config(saved)
+    differ = [f"rllib.{k}: {getattr(old, k)!r} -> {getattr(settings, k)!r}"
+              for k in ("policies", "env_runners") if getattr(old, k) != getattr(settings, k)]
+    if differ:
+        raise ConfigError(f"{out}: --resume with [rllib] settings that change the run "
+                          f"({'; '.join(differ)}); use the run's config ({saved}) or --out "
+                          "another folder")
+
+
+def _train_rllib(
+    cfg: TrainConfig,
+    settings: RLlibSettings,
+    out: Path,
+    ckpt: Path,
+    resume: bool,
+    address: str | None,
+    progress: Progress | None,
+) -> dict[str, Any]:
+    """The training of :func:`train_rllib` in its prepared, locked folder ``out``."""
+    import torch  # deferred: the heavy optional dependency, only for training
+
+    from f1_marl.distributed.cluster import connected
+    from f1_marl.distributed.rllib_env import env_config, observation_stats
+    from f1_marl.rl.train import train_scenario
+
     say = progress or (lambda text: None)
     torch.set_num_threads(cfg.torch_threads)
     scenario = train_scenario(cfg)
