@@ -43,6 +43,7 @@ from f1_marl.benchmarking import (
     run_header,
 )
 from f1_marl.checks import ELLIPSE_TOL, TOUCH_M, failed_checks, solution_checks
+from f1_marl.cli.arguments import ipopt_option
 from f1_marl.fileio import append_jsonl, dumps_strict, read_jsonl
 from f1_marl.games.single import solve_single
 from f1_marl.ocp.car_solver import CarSolver
@@ -182,19 +183,6 @@ def solver_options(args: argparse.Namespace) -> SolverOptions | None:
         return None
     options = SolverOptions(extra=dict(args.ipopt))
     return options if args.max_iter is None else replace(options, max_iter=args.max_iter)
-
-
-def ipopt_option(text: str) -> tuple[str, int | float | str]:
-    """``NAME=VALUE`` of ``--ipopt``: the value as an int, a float or a string."""
-    name, sep, value = text.partition("=")
-    if not sep or not name:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    for kind in (int, float):
-        try:
-            return name, kind(value)
-        except ValueError:
-            pass
-    return name, value
 
 
 # --- tables ------------------------------------------------------------------------

@@ -13,8 +13,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from f1_marl.checks import failed_checks, solution_checks
 from f1_marl.cli import rl as cli_rl
-from f1_marl.cli.arguments import checked
+from f1_marl.cli import study as cli_study
+from f1_marl.cli.arguments import checked, ipopt_option, with_ipopt
 from f1_marl.cli.output import progress_printer
 from f1_marl.errors import (
     F1MarlError,
@@ -95,6 +97,25 @@ def _parser() -> argparse.ArgumentParser:
         "of the best responses that passes the verification and replays",
     )
     solve.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    solve.add_argument(
+        "--ipopt",
+        type=ipopt_option,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a raw IPOPT option of every solve (repeatable), e.g. --ipopt tol=1e-9",
+    )
+    solve.add_argument(
+        "--max-iter",
+        type=checked(whole_number, minimum=0),
+        help="IPOPT's iteration limit of every solve (default: the solver options')",
+    )
+    solve.add_argument(
+        "--checks",
+        action="store_true",
+        help="add each car's solution checks (energy end conditions, friction ellipses, "
+        "corners; f1_marl.checks) to the summary",
+    )
     solve.add_argument("--out", default="out", help="output folder (solution .npz and .png)")
     solve.add_argument(
         "--force",
@@ -127,6 +148,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
     sweep.add_argument("--json", action="store_true", help="end with one JSON line")
     cli_rl.add_parsers(sub)  # train, evaluate, exploit
+    cli_study.add_parser(sub)
     return parser
 
 
@@ -185,7 +207,7 @@ def _reachable_range(spec, target: float) -> tuple[float, float] | None:
     return (lo, hi) if lo <= hi else None
 
 
-def _summary(solution, path: Path) -> dict[str, Any]:
+def _summary(solution, path: Path, checks: bool = False) -> dict[str, Any]:
     stats = solution.stats
     out = {
         "game": solution.kind,
@@ -206,6 +228,10 @@ def _summary(solution, path: Path) -> dict[str, Any]:
         out["verified"] = solution.meta.get("verified")
     if "total_s" in stats:
         out["total_s"] = stats["total_s"]
+    if checks:
+        mesh = solution.scenario.mesh()
+        out["checks"] = {n: solution_checks(car, mesh) for n, car in solution.cars.items()}
+        out["checks_failed"] = {n: failed_checks(c) for n, c in out["checks"].items()}
     return out
 
 
@@ -289,7 +315,9 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     else:
         results = [f"{stem}.npz"]
     _check_targets(out, stem, results, args.force)
-    car_opts = SolverOptions(linear_solver=args.linear_solver)
+    car_opts = with_ipopt(
+        SolverOptions(linear_solver=args.linear_solver), args.ipopt, args.max_iter
+    )
     say(
         f"scenario {scenario.name!r} on {scenario.track_name!r}, N = {scenario.mesh().n}, "
         f"cars {', '.join(f'{c.name} (t0 {c.t_init:+.2f} s)' for c in scenario.cars)}"
@@ -299,7 +327,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
         solution = solve_game(
             "single", scenario, car=car, options=replace(car_opts, verbose=not args.quiet)
         )
-        summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say))
+        summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say), args.checks)
         energy = solution.cars[car].energy_summary()
         say(
             f"energy: fuel {energy['E_f'] / 1e6:.2f} MJ, battery {energy['dE_b'] / 1e6:+.3f} MJ, "
@@ -313,7 +341,11 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     game_opts = GameOptions(
         verify=not args.no_verify,
         car_solver=car_opts,
-        game_solver=replace(GameOptions().game_solver, linear_solver=args.linear_solver),
+        game_solver=with_ipopt(
+            replace(GameOptions().game_solver, linear_solver=args.linear_solver),
+            args.ipopt,
+            args.max_iter,
+        ),
         jobs=args.jobs or os.cpu_count() or 1,
         start_fixed_point=args.start_fixed_point,
     )
@@ -342,7 +374,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
         games = []
         for kind, leader, sol in refined.games():
             part = f"{stem}_{kind}" + (f"_{leader}" if leader else "")
-            games.append(_summary(sol, _save(sol, out, part, not args.no_plot, say)))
+            games.append(_summary(sol, _save(sol, out, part, not args.no_plot, say), args.checks))
             _print_result(games[-1], say)
         summary = dict(games[0])
         summary.update(game="refined", games=games, converged=all(g["converged"] for g in games))
@@ -356,7 +388,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
             }
             say(f"taxonomy: {refined.classification.case} ({refined.classification.explanation})")
         return summary
-    summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say))
+    summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say), args.checks)
     _print_result(summary, say)
     return summary
 
@@ -451,7 +483,8 @@ def main(argv: list[str] | None = None) -> int:
         cli_rl.check_exploit_arguments(parser, args)
     handlers = {"solve": cmd_solve, "replay": cmd_replay, "track": cmd_track,
                 "sweep": cmd_sweep, "train": cli_rl.cmd_train,
-                "evaluate": cli_rl.cmd_evaluate, "exploit": cli_rl.cmd_exploit}
+                "evaluate": cli_rl.cmd_evaluate, "exploit": cli_rl.cmd_exploit,
+                "study": cli_study.cmd_study}
     try:
         result = handlers[args.command](args)
     except KeyboardInterrupt:  # Ctrl-C: stop, record nothing, no traceback
