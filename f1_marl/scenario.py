@@ -108,6 +108,11 @@ class Scenario:
         """Names of the cars, in order."""
         return tuple(c.name for c in self.cars)
 
+    def car_or_first(self, name: str | None) -> str:
+        """``name``, or by default the first car's name: the one rule of the default car
+        (of a single-car solve, and the default leader of a Stackelberg game)."""
+        return name or self.cars[0].name
+
     def car(self, name: str) -> CarSpec:
         """The car called ``name`` (ScenarioError listing the names if absent)."""
         for c in self.cars:

@@ -27,6 +27,7 @@ from f1_marl.errors import (
 )
 from f1_marl.fileio import check_writable_dir, dumps_strict, file_part, folder_lock, inside
 from f1_marl.games.registry import game_names, solve_game
+from f1_marl.games.verify import combined_verdict
 from f1_marl.scenario import Scenario, load_scenario, on_preset
 from f1_marl.validation import finite_number, positive_number, whole_number
 
@@ -309,7 +310,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     say = progress_printer(args.quiet)
     stem = f"{args.game}_{file_part(Path(scenario.track_name).stem, 'track')}"
     if args.game == "stackelberg":
-        results = [f"{stem}_{scenario.car(args.leader or scenario.cars[0].name).name}.npz"]
+        results = [f"{stem}_{scenario.car(scenario.car_or_first(args.leader)).name}.npz"]
     elif args.game == "refined":
         results = [f"{stem}_*.npz"]
     else:
@@ -323,7 +324,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
         f"cars {', '.join(f'{c.name} (t0 {c.t_init:+.2f} s)' for c in scenario.cars)}"
     )
     if args.game == "single":
-        car = args.car or scenario.cars[0].name
+        car = scenario.car_or_first(args.car)
         solution = solve_game(
             "single", scenario, car=car, options=replace(car_opts, verbose=not args.quiet)
         )
@@ -378,8 +379,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
             _print_result(games[-1], say)
         summary = dict(games[0])
         summary.update(game="refined", games=games, converged=all(g["converged"] for g in games))
-        checked = [g.get("verified") for g in games]
-        summary["verified"] = False if False in checked else (True if all(checked) else None)
+        summary["verified"] = combined_verdict(g.get("verified") for g in games)
         if refined.classification is not None:
             summary["taxonomy"] = {
                 "case": refined.classification.case,

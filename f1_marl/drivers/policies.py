@@ -17,7 +17,7 @@ from f1_marl.ocp.guess import quasi_steady_speed
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.physics import State, centerline_speed, external_power
 from f1_marl.physics.limits import control_bounds
-from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
+from f1_marl.physics.powertrain import fuel_and_brake_for, usable_gearbox_power
 from f1_marl.scenario import Scenario
 from f1_marl.track.racing_line import RacingLine, reference_line
 
@@ -178,7 +178,7 @@ class CenterlinePolicy:
         self._gamma = np.asarray(mesh.curvature, dtype=float)
         self._theta = np.asarray(mesh.slope, dtype=float)
         self._y_min, self._y_max = mesh.y_bounds(p.w_car)
-        self._pg_peak = 0.99 * gearbox_peak_power(p)  # W, inf for a lossless gearbox
+        self._pg_peak = usable_gearbox_power(p)  # W, inf for a lossless gearbox
         low, high = control_bounds(p)
         self._a_lat_range = (low.a_lat, high.a_lat)
         plan = p.replace(

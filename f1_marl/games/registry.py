@@ -38,7 +38,7 @@ def _nash(scenario: Scenario, **kwargs: Any) -> Any:
 def _stackelberg(scenario: Scenario, leader: str | None = None, **kwargs: Any) -> Any:
     from f1_marl.games.stackelberg import solve_stackelberg
 
-    return solve_stackelberg(scenario, leader or scenario.cars[0].name, **kwargs)
+    return solve_stackelberg(scenario, scenario.car_or_first(leader), **kwargs)
 
 
 def _refined(scenario: Scenario, **kwargs: Any) -> Any:

@@ -43,7 +43,7 @@ def solve_single(
     scenario = (
         load_scenario(scenario or "default") if not isinstance(scenario, Scenario) else scenario
     )
-    car = car or scenario.cars[0].name
+    car = scenario.car_or_first(car)
     solver = solver or CarSolver(scenario, car, options=options)
     car_sol, result = solver.solve(start=_start(solver, guess, car))
     solution = Solution(

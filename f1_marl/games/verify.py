@@ -14,7 +14,7 @@ basin a single start ends in can hinge on the last bit of a floating-point path.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 from f1_marl.games.response import THOROUGH_STARTS, ResponseSolvers
 from f1_marl.ocp.solution import CarSolution, Solution
@@ -64,6 +64,24 @@ def verify_equilibrium(
     return report, responses
 
 
+def within_tolerance(
+    exploitability: Mapping[str, float | None], must: Iterable[str], tol: float
+) -> bool:
+    """The one rule of "verified": every car of ``must`` (those whose gain must vanish)
+    has a best-response gain of at most ``tol`` [s]; a car without a value (no
+    converged best response, or absent) fails."""
+    return all(
+        exploitability.get(car) is not None and exploitability[car] <= tol for car in must
+    )
+
+
+def combined_verdict(verdicts: Iterable[bool | None]) -> bool | None:
+    """The verdict of several games (a refined set): False when one failed, True when
+    every one passed, else None (one was not verified)."""
+    verdicts = list(verdicts)
+    return False if False in verdicts else (True if all(verdicts) else None)
+
+
 def judge_verification(solution: Solution, tol: float) -> bool:
     """Whether the verified ``solution`` is an equilibrium within ``tol`` [s]: every car
     whose gain must vanish (all cars, or those marked ``must_vanish``) has a converged
@@ -71,17 +89,14 @@ def judge_verification(solution: Solution, tol: float) -> bool:
     ``meta['verify_tol_s']``; a failed check sets ``solution.status = "not_verified"``
     (IPOPT's status stays in ``solution.stats['status']``)."""
     report = solution.meta["verification"]
-    failed = [
-        car
-        for car, entry in report.items()
-        if entry.get("must_vanish", True)
-        and (entry["exploitability_s"] is None or entry["exploitability_s"] > tol)
-    ]
-    solution.meta["verified"] = not failed
+    must = [car for car, entry in report.items() if entry.get("must_vanish", True)]
+    gains = {car: entry["exploitability_s"] for car, entry in report.items()}
+    verified = within_tolerance(gains, must, tol)
+    solution.meta["verified"] = verified
     solution.meta["verify_tol_s"] = tol
-    if failed:
+    if not verified:
         solution.status = NOT_VERIFIED
-    return not failed
+    return verified
 
 
 def format_gains(report: dict[str, dict]) -> str:

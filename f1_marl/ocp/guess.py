@@ -25,7 +25,7 @@ from f1_marl.physics import (
     mguk_mech_power,
     propulsive_power,
 )
-from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
+from f1_marl.physics.powertrain import fuel_and_brake_for, usable_gearbox_power
 from f1_marl.vehicle import VehicleParams
 
 
@@ -104,7 +104,7 @@ def quasi_steady_guess(
     F_acc = np.zeros(n - 1)
     x = State(v_target[0], 0.0, p.E_b0, t_init, 0.0, 0.0, 0.0)
     X[:, 0] = x
-    P_g_max = 0.99 * gearbox_peak_power(p)  # W, inf for a lossless gearbox (a_g = 0)
+    P_g_max = usable_gearbox_power(p)  # W, inf for a lossless gearbox (a_g = 0)
     for k in range(n - 1):
         v = x.v
         a_lat = v * v * curvature[k]

@@ -35,6 +35,18 @@ def gearbox_peak_power(p: Any) -> float:
     return -0.25 / p.a_g if p.a_g < 0 else math.inf
 
 
+#: [-] share of the gearbox's peak power that the planned drives (the solver's initial
+#: guess, the scripted driver, the RL line law) aim at: 1 % below the peak, where the
+#: curve is flat and a small change of P_u changes P_g little.
+GEARBOX_MARGIN = 0.99
+
+
+def usable_gearbox_power(p: Any) -> float:
+    """The gearbox power a planned drive aims at, GEARBOX_MARGIN times its peak [W]
+    (inf for a lossless gearbox)."""
+    return GEARBOX_MARGIN * gearbox_peak_power(p)
+
+
 def propulsive_power(P_f: Any, P_k: Any, P_brk: Any, p: VehicleParams) -> Any:
     """Net propulsive power P_p = P_g - P_brk [W]."""
     return gearbox_power(pu_power(P_f, P_k, p), p) - P_brk

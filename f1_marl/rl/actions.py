@@ -52,7 +52,7 @@ from f1_marl.drivers.policies import (
 from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GAP_SCALE, V_SCALE
 from f1_marl.errors import F1MarlError
 from f1_marl.physics import centerline_speed, external_power, mguk_mech_power
-from f1_marl.physics.powertrain import fuel_and_brake_for, gearbox_peak_power
+from f1_marl.physics.powertrain import fuel_and_brake_for, usable_gearbox_power
 from f1_marl.rl.config import ACTION_MAPS
 from f1_marl.sim.core import mguk_dc_from_normalized, normalized_from_fuel_and_brake
 
@@ -157,7 +157,7 @@ class Reference:
             ds=np.asarray(scenario.mesh().ds, dtype=float),
             theta=np.asarray(scenario.mesh().slope, dtype=float),
             params=driver.params,
-            pg_peak=0.99 * gearbox_peak_power(driver.params),
+            pg_peak=usable_gearbox_power(driver.params),
         )
 
 

@@ -19,6 +19,7 @@ from typing import Any
 
 from f1_marl.fileio import inside
 from f1_marl.games.registry import solve_game
+from f1_marl.games.verify import within_tolerance
 from f1_marl.scenario import Scenario
 from f1_marl.sweep.cache import SolverCache
 from f1_marl.sweep.spec import Case
@@ -60,7 +61,7 @@ def _verified(solution, tol: float) -> bool | None:
     if exploit is None:
         return None
     must = solution.meta.get("followers") or list(exploit)
-    return all(exploit.get(c) is not None and exploit[c] <= tol for c in must)
+    return within_tolerance(exploit, must, tol)
 
 
 def solution_figures(solution, tol: float) -> dict[str, Any]:
@@ -132,7 +133,7 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
            out_dir: Path):
     """[(file label, Solution)] of the case, and extra record fields."""
     if case.game == "single":
-        car = case.car or scenario.cars[0].name
+        car = scenario.car_or_first(case.car)
         return [("", solve_game("single", scenario, car=car, raise_on_failure=False))], {}
     if case.game == "ibr":
         from f1_marl.games.verify import verify_equilibrium
@@ -158,7 +159,7 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
     kwargs: dict[str, Any] = {"options": options, "progress": progress, "raise_on_failure": False}
     leaders: tuple[str, ...] = ()
     if case.game == "stackelberg":
-        kwargs["leader"] = case.leader or scenario.cars[0].name
+        kwargs["leader"] = scenario.car_or_first(case.leader)
         leaders = (kwargs["leader"],)
     extra: dict[str, Any] = {}
     if cache is not None:
