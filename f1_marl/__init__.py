@@ -30,6 +30,7 @@ def solve(game: str = "nash", scenario: str | Scenario = "default", **kwargs: An
     or ``car=``), ``nash``, ``stackelberg`` (``leader=``, default the first car),
     ``refined`` (a RefinedSet), ``ibr``; ``kwargs`` go to the solver function (the
     registry :data:`f1_marl.games.registry.GAMES`)."""
+    # deferred: CasADi (the games); `import f1_marl` stays light
     from f1_marl.games.registry import solve_game
 
     scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)

@@ -45,6 +45,8 @@ from typing import Any
 from f1_marl._paths import data_dir
 from f1_marl.errors import InvalidParameterError, ScenarioError
 from f1_marl.fileio import safe_name, why_not_a_file
+from f1_marl.track import load_track
+from f1_marl.track.limits import MAX_MESH_NODES
 from f1_marl.track.zones import check_straight_zones
 from f1_marl.vehicle import DEFAULT_PRESET, VehicleParams, load_vehicle, vehicle_from_dict
 
@@ -120,11 +122,9 @@ class Scenario:
                 return c
         raise ScenarioError(f"{self.source}: no car named {name!r}; cars: {list(self.car_names)}")
 
-    def track(self):  # -> Track; imported lazily to keep this module light
+    def track(self):  # -> Track
         """The scenario's track (loaded once)."""
         if "track" not in self._cache:
-            from f1_marl.track import load_track
-
             self._cache["track"] = load_track(self.track_name)
         return self._cache["track"]
 
@@ -326,8 +326,6 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
     if "track" in head:
         kwargs["track_name"] = head["track"]
     if "mesh_n" in head:
-        from f1_marl.track.limits import MAX_MESH_NODES
-
         n = head["mesh_n"]
         if (
             isinstance(n, bool)
@@ -396,8 +394,6 @@ def load_scenario(
     if "track" in changes:
         changes["track_name"] = changes.pop("track")
     if "mesh_n" in changes:
-        from f1_marl.track.limits import MAX_MESH_NODES
-
         n = changes["mesh_n"]
         if n is not None and (
             isinstance(n, bool)

@@ -13,11 +13,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from f1_marl import plotting
 from f1_marl.checks import failed_checks, solution_checks
 from f1_marl.cli import rl as cli_rl
 from f1_marl.cli import study as cli_study
 from f1_marl.cli.arguments import checked, ipopt_option, with_ipopt
 from f1_marl.cli.output import progress_printer
+from f1_marl.distributed.sweep import run_sweep_ray
+from f1_marl.env import replay
 from f1_marl.errors import (
     F1MarlError,
     InvalidParameterError,
@@ -26,9 +29,15 @@ from f1_marl.errors import (
     SolverError,
 )
 from f1_marl.fileio import check_writable_dir, dumps_strict, file_part, folder_lock, inside
+from f1_marl.games.options import GameOptions
 from f1_marl.games.registry import game_names, solve_game
-from f1_marl.games.verify import combined_verdict
+from f1_marl.games.response import ResponseSolvers
+from f1_marl.games.verify import combined_verdict, judge_verification, verify_equilibrium
+from f1_marl.ocp.solution import Solution
+from f1_marl.ocp.solver import SolverOptions
 from f1_marl.scenario import Scenario, load_scenario, on_preset
+from f1_marl.sweep import load_sweep, run_sweep
+from f1_marl.track import load_track
 from f1_marl.validation import finite_number, positive_number, whole_number
 
 GAMES = game_names()
@@ -241,8 +250,6 @@ def _save(solution, out: Path, stem: str, plot: bool, say) -> Path:
     say(f"saved {path}")
     if plot:
         try:
-            from f1_marl import plotting
-
             fig_path = inside(out, f"{stem}.png")
             if len(solution.cars) > 1:
                 plotting.plot_game(solution, path=fig_path)
@@ -304,8 +311,6 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     """The solve of ``cmd_solve``, with ``out``'s lock held."""
     from dataclasses import replace
 
-    from f1_marl.games.options import GameOptions
-    from f1_marl.ocp.solver import SolverOptions
 
     say = progress_printer(args.quiet)
     stem = f"{args.game}_{file_part(Path(scenario.track_name).stem, 'track')}"
@@ -353,8 +358,6 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     if args.eps:
         game_opts = replace(game_opts, eps_schedule=tuple(args.eps))
     if args.game == "ibr":
-        from f1_marl.games.response import ResponseSolvers
-        from f1_marl.games.verify import judge_verification, verify_equilibrium
 
         solvers = ResponseSolvers(scenario, car_opts, say, game_opts.jobs)
         solution = solve_game("ibr", scenario, solvers=solvers, progress=say)
@@ -395,8 +398,6 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
 
 def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl replay SOLUTION``; returns the JSON summary."""
-    from f1_marl.env import replay
-    from f1_marl.ocp.solution import Solution
 
     solution = Solution.load(args.solution)
     report = replay.replay_solution(solution)
@@ -412,8 +413,6 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl track NAME``; returns the JSON summary."""
-    from f1_marl.track import load_track
-
     out_dir = check_writable_dir(args.out)
     track = load_track(args.name)
     mesh = track.mesh(args.n)
@@ -421,8 +420,6 @@ def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
     print(f"mesh: N = {mesh.n}, steps {mesh.ds.min():.2f}-{mesh.ds.max():.2f} m")
     out = {"name": track.name, "length_m": track.length, "n": mesh.n}
     try:
-        from f1_marl import plotting
-
         path = inside(out_dir, f"track_{file_part(Path(track.name).stem, 'track')}.png")
         plotting.plot_track(track, mesh, path=path)
         print(f"saved {path}")
@@ -435,16 +432,12 @@ def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl sweep SPEC``; returns the JSON summary (Ctrl-C: exit 130, the
     finished cases kept; the same command resumes)."""
-    from f1_marl.sweep import load_sweep, run_sweep
-
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     say = progress_printer(args.quiet)
     spec = load_sweep(args.spec, progress=say)
     try:
         if args.engine == "ray":
-            from f1_marl.distributed.sweep import run_sweep_ray
-
             summary = run_sweep_ray(
                 spec, args.out, address=args.address, max_in_flight=args.jobs,
                 retry_failed=args.retry_failed, progress=say, verbose=args.verbose,

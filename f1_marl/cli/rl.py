@@ -13,6 +13,13 @@ from typing import Any
 
 from f1_marl.cli.arguments import checked
 from f1_marl.cli.output import progress_printer
+from f1_marl.distributed.rllib_train import load_rllib_config, train_rllib
+from f1_marl.drivers import exploit
+from f1_marl.drivers.policy_eval import evaluate_drivers
+from f1_marl.drivers.specs import resolve_all
+from f1_marl.rl.config import ConfigError, load_config
+from f1_marl.rl.saved import read_scenario
+from f1_marl.scenario import load_scenario
 from f1_marl.validation import whole_number
 
 
@@ -110,12 +117,9 @@ def check_exploit_arguments(parser: argparse.ArgumentParser, args: argparse.Name
 
 
 def _drivers(args: argparse.Namespace, say):
-    from f1_marl.drivers.specs import resolve_all
-    from f1_marl.scenario import load_scenario
 
     folder = Path(args.scenario)
     if (folder / "scenario.json").is_file():  # a model folder: the scenario it trained on
-        from f1_marl.rl.saved import read_scenario
 
         scenario = read_scenario(folder)
     else:
@@ -129,16 +133,12 @@ def _drivers(args: argparse.Namespace, say):
 def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl train CONFIG --out DIR``; returns the run summary."""
     if args.engine == "rllib":
-        from f1_marl.distributed.rllib_train import load_rllib_config
-
         if args.force:
             raise ValueError("--force: only for --engine sb3 (clear the RLlib run folder "
                              "yourself, or use another --out)")
 
         cfg, settings = load_rllib_config(args.config)
     else:
-        from f1_marl.rl.config import load_config
-
         cfg = load_config(args.config)
     changes = {
         k: v
@@ -150,8 +150,6 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
         if v is not None
     }
     if changes:
-        from f1_marl.rl.config import ConfigError
-
         try:
             cfg = cfg.replace(**changes)
         except ConfigError as exc:
@@ -160,12 +158,10 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
             for field, flag in flags.items():
                 text = text.replace(f"train.{field}", f"{flag} (train.{field})")
             raise ConfigError(f"{args.config}: {text}") from None
-    from f1_marl.rl.train import train
+    from f1_marl.rl.train import train  # deferred: torch and SB3, for training only
 
     say = progress_printer(args.quiet)
     if args.engine == "rllib":
-        from f1_marl.distributed.rllib_train import train_rllib
-
         return train_rllib(cfg, settings, Path(args.out), resume=args.resume,
                            address=args.address, progress=say)
     summary = train(cfg, Path(args.out), resume=args.resume, force=args.force, progress=say)
@@ -174,8 +170,6 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl evaluate --policy A=SPEC ...``; returns the evaluation."""
-    from f1_marl.drivers.policy_eval import evaluate_drivers
-
     say = progress_printer(args.quiet)
     scenario, _, drivers = _drivers(args, say)
     result = evaluate_drivers(
@@ -202,8 +196,6 @@ def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_exploit(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl exploit --car CAR --policy ...``; returns the measure."""
-    from f1_marl.drivers import exploit
-
     say = progress_printer(args.quiet)
     scenario, specs, drivers = _drivers(args, say)
     if args.method == "nlp":

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl.distributed.cluster import import_ray
 from f1_marl.rl.saved import ModelFolderError
 
 META_FILE = "meta.json"
@@ -66,7 +67,6 @@ class RLlibPolicy:
         path = folder / MODULES_DIR / self.module_id
         if not path.is_dir():
             raise ModelFolderError(f"{folder}: no RL module {MODULES_DIR}/{self.module_id}")
-        from f1_marl.distributed.cluster import import_ray
 
         import_ray()  # a clear error where the 'distributed' extra is missing
         from ray.rllib.core.rl_module.rl_module import RLModule
@@ -83,7 +83,7 @@ class RLlibPolicy:
         """The env's normalized actions (n, 4) for raw observations (n, obs_size)."""
         import torch
 
-        from f1_marl.rl.actions import to_env_actions
+        from f1_marl.rl.actions import to_env_actions  # deferred: SB3 (rl.actions)
 
         with torch.no_grad():
             out = self.module.forward_inference({"obs": torch.from_numpy(self.normalize(obs))})

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl.distributed.cluster import connected, import_ray
 from f1_marl.distributed.rllib_policy import ALGO, MODULES_DIR, SCALE_FILE, RLlibPolicy
 from f1_marl.errors import OutputPathError
 from f1_marl.fileio import atomic_path, atomic_write_text, folder_lock
@@ -50,7 +51,8 @@ from f1_marl.rl.config import (
     config_to_toml,
     read_config_tables,
 )
-from f1_marl.rl.saved import CONFIG_FILE, SCENARIO_FILE
+from f1_marl.rl.saved import CONFIG_FILE, SCENARIO_FILE, versions
+from f1_marl.rl.vec_eval import evaluate_vec
 from f1_marl.scenario import Scenario, scenario_to_dict
 
 Progress = Callable[[str], None]
@@ -106,7 +108,7 @@ def map_shared(agent_id: str, episode: Any = None, **kwargs: Any) -> str:
 
 def map_per_car(agent_id: str, episode: Any = None, **kwargs: Any) -> str:
     """RLlib policy mapping: agent ``CAR_RACE`` to the module of CAR."""
-    from f1_marl.distributed.rllib_env import car_of
+    from f1_marl.distributed.rllib_env import car_of  # deferred: Ray
 
     return car_of(agent_id)
 
@@ -117,7 +119,7 @@ def _algo_config(cfg: TrainConfig, settings: RLlibSettings, env_cfg: dict[str, A
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
-    from f1_marl.distributed.rllib_env import register
+    from f1_marl.distributed.rllib_env import register  # deferred: Ray
 
     hyper = cfg.algo_kwargs()
     training = {_HYPER[k]: v for k, v in hyper.items() if k in _HYPER}
@@ -157,8 +159,7 @@ def _write_folder(out: Path, algo: Any, cfg: TrainConfig, settings: RLlibSetting
                   scenario: Scenario, mean: np.ndarray, std: np.ndarray,
                   meta: dict[str, Any]) -> None:
     """The policy folder (see :mod:`f1_marl.distributed.rllib_policy`)."""
-    from f1_marl.distributed.rllib_env import CLIP_OBS
-    from f1_marl.rl.saved import versions
+    from f1_marl.distributed.rllib_env import CLIP_OBS  # deferred: Ray
 
     for module in sorted(set(meta["policies"].values())):
         algo.get_module(module).save_to_path(str((out / MODULES_DIR / module).resolve()))
@@ -185,8 +186,7 @@ def _version(dist: str) -> str:
 def evaluate_folder(folder: Path, cfg: TrainConfig, scenario: Scenario) -> dict[str, Any]:
     """Deterministic evaluation of a saved RLlib policy folder on ``cfg.eval_races``
     batched races (:func:`f1_marl.rl.vec_eval.evaluate_vec`)."""
-    from f1_marl.rl.train import make_vec_env
-    from f1_marl.rl.vec_eval import evaluate_vec
+    from f1_marl.rl.train import make_vec_env  # deferred: torch, SB3
 
     env = make_vec_env(cfg, scenario, cfg.eval_races, EVAL_SEED)
     cars = env.learners
@@ -215,10 +215,8 @@ def train_rllib(
     Ctrl-C saves the checkpoint and the policy. Returns the summary: ``policy`` (the
     folder, for ``rllib:PATH``), ``steps`` (agent steps), ``iterations``, ``wall_s``,
     ``steps_per_s``, ``interrupted``, ``policies`` (car -> module), ``eval``."""
-    from f1_marl.distributed.cluster import import_ray
-
     import_ray()  # a clear error where the 'distributed' extra is missing
-    from f1_marl.rl.train import check_resume_config, prepare_run_folder
+    from f1_marl.rl.train import check_resume_config, prepare_run_folder  # deferred: torch, SB3
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -259,9 +257,8 @@ def _train_rllib(
     """The training of :func:`train_rllib` in its prepared, locked folder ``out``."""
     import torch  # deferred: the heavy optional dependency, only for training
 
-    from f1_marl.distributed.cluster import connected
-    from f1_marl.distributed.rllib_env import env_config, observation_stats
-    from f1_marl.rl.train import train_scenario
+    from f1_marl.distributed.rllib_env import env_config, observation_stats  # deferred: Ray
+    from f1_marl.rl.train import train_scenario  # deferred: torch, SB3
 
     say = progress or (lambda text: None)
     torch.set_num_threads(cfg.torch_threads)

@@ -7,7 +7,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from f1_marl.drivers.policies import Policy
-from f1_marl.scenario import Scenario
+from f1_marl.drivers.policy_eval import evaluate_drivers
+from f1_marl.drivers.specs import Driver
+from f1_marl.scenario import Scenario, load_scenario
 
 
 def evaluate_policies(
@@ -28,9 +30,6 @@ def evaluate_policies(
     ``mean_return``, ``retired``, ...; ``episodes`` and ``winners``), without the
     equilibrium reference.
     """
-    from f1_marl.drivers.policy_eval import evaluate_drivers
-    from f1_marl.drivers.specs import Driver
-    from f1_marl.scenario import load_scenario
 
     scenario = load_scenario(scenario)
     if sorted(policies) != sorted(scenario.car_names):

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import stats as sps
 
-from f1_marl.drivers.specs import Driver, Progress, describe
+from f1_marl.drivers.specs import Driver, Progress, describe, replayed_solution
 from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.physics import CONTROL_NAMES, STATE_NAMES
 from f1_marl.scenario import Scenario
@@ -224,8 +224,6 @@ def _add_reference(cars: dict[str, dict], scenario: Scenario, progress: Progress
     """Each car's solo lap (solved once and cached) and Nash lap (when stored or
     cached: a Nash solve takes minutes, ``--policy CAR=nash`` once caches it), and the
     gaps of the driven lap to them."""
-    from f1_marl.drivers.specs import replayed_solution
-
     for car, entry in cars.items():
         lap = entry["mean_lap_time_s"]
         solo = replayed_solution("single", "", car, scenario, progress=progress)

@@ -45,6 +45,10 @@ from f1_marl.drivers.policies import (
     start_of,
 )
 from f1_marl.errors import F1MarlError
+from f1_marl.games.nash import solve_nash
+from f1_marl.games.refine import solve_refined
+from f1_marl.games.single import solve_single
+from f1_marl.games.stackelberg import solve_stackelberg
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario, scenario_to_dict
 
@@ -133,6 +137,7 @@ def check_model_fits(spec: str, folder: Path, scenario: Scenario) -> None:
     warning naming both (the model drives, but was never trained there)."""
     import warnings
 
+    # the model folder reader (rl, above: learned drivers)
     from f1_marl.rl.saved import read_scenario
 
     trained = read_scenario(folder)
@@ -199,18 +204,11 @@ def _solve(
     kind: str, arg: str, car: str, scenario: Scenario, progress: Progress | None
 ) -> Solution:
     if kind == "single":
-        from f1_marl.games.single import solve_single
-
         return solve_single(scenario, car)
     if kind == "nash":
-        from f1_marl.games.nash import solve_nash
-
         return solve_nash(scenario, progress=progress)
     if kind == "stackelberg":
-        from f1_marl.games.stackelberg import solve_stackelberg
-
         return solve_stackelberg(scenario, arg, progress=progress)
-    from f1_marl.games.refine import solve_refined
 
     return solve_refined(scenario, leaders=(arg,), progress=progress).stackelberg[arg]
 

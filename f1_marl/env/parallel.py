@@ -10,6 +10,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from f1_marl.env.numeric_infos import INFO_LAYOUTS, NumericInfos
+from f1_marl.env.render import Renderer
 from f1_marl.env.rules import (
     COLLISIONS,
     REWARDS,
@@ -361,8 +362,6 @@ class F1RacingEnv(ParallelEnv):
         if self._race is None:
             raise ValueError("render() before reset()")
         if self._renderer is None:
-            from f1_marl.env.render import Renderer
-
             self._renderer = Renderer(
                 self.model, self.scenario.track(), human=self.render_mode == "human"
             )

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from f1_marl.errors import EnvArgumentError
+from f1_marl.ocp.guess import quasi_steady_speed
 from f1_marl.physics.deployment import override_granted
 from f1_marl.physics.limits import StartRange, start_bounds
 from f1_marl.scenario import Scenario
@@ -176,8 +177,6 @@ def retire_reason(stalled: Any, spun: Any, off: Any, ops: Any) -> Any:
 def start_speeds(scenario: Scenario) -> np.ndarray:
     """Start speed [m/s] of each car: the scenario's v_init if > 0, else the
     quasi-steady speed of the solver's initial guess at s = 0."""
-    from f1_marl.ocp.guess import quasi_steady_speed
-
     mesh = scenario.mesh()
     return np.array(
         [

@@ -24,31 +24,31 @@ class Game:
 
 
 def _single(scenario: Scenario, **kwargs: Any) -> Any:
-    from f1_marl.games.single import solve_single
+    from f1_marl.games.single import solve_single  # deferred: CasADi
 
     return solve_single(scenario, **kwargs)
 
 
 def _nash(scenario: Scenario, **kwargs: Any) -> Any:
-    from f1_marl.games.nash import solve_nash
+    from f1_marl.games.nash import solve_nash  # deferred: CasADi
 
     return solve_nash(scenario, **kwargs)
 
 
 def _stackelberg(scenario: Scenario, leader: str | None = None, **kwargs: Any) -> Any:
-    from f1_marl.games.stackelberg import solve_stackelberg
+    from f1_marl.games.stackelberg import solve_stackelberg  # deferred: CasADi
 
     return solve_stackelberg(scenario, scenario.car_or_first(leader), **kwargs)
 
 
 def _refined(scenario: Scenario, **kwargs: Any) -> Any:
-    from f1_marl.games.refine import solve_refined
+    from f1_marl.games.refine import solve_refined  # deferred: CasADi
 
     return solve_refined(scenario, **kwargs)
 
 
 def _ibr(scenario: Scenario, **kwargs: Any) -> Any:
-    from f1_marl.games.ibr import iterated_best_response
+    from f1_marl.games.ibr import iterated_best_response  # deferred: CasADi
 
     return iterated_best_response(scenario, **kwargs)
 

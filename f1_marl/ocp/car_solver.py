@@ -20,7 +20,7 @@ from f1_marl.ocp.transcription import (
     car_variables,
     pack_variables,
 )
-from f1_marl.scenario import Scenario
+from f1_marl.scenario import Scenario, scenario_to_dict
 
 #: Fixed trajectories of other cars: name -> (t at the N nodes [s], y at the N nodes [m]).
 OtherTrajectories = Mapping[str, tuple[np.ndarray, np.ndarray]]
@@ -40,8 +40,6 @@ def build_data(scenario: Scenario) -> dict:
     description and source file), each car's vehicle parameters without the fields
     that are parameter values (:data:`~f1_marl.ocp.transcription.VEHICLE_PARAM_FIELDS`):
     the common part of :func:`build_key` and the sweep's game-NLP key."""
-    from f1_marl.scenario import scenario_to_dict
-
     data = scenario_to_dict(scenario)
     for key in ("name", "description", "source"):
         data.pop(key, None)

@@ -47,6 +47,7 @@ from f1_marl.drivers.policies import (
     CLOSE_SPEED,
     CLOSE_WIDTHS,
     RACING_LINE_MARGIN_M,
+    CenterlinePolicy,
     line_feedback,
 )
 from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GAP_SCALE, V_SCALE
@@ -137,8 +138,6 @@ class Reference:
     @classmethod
     def for_car(cls, scenario, car: str) -> Reference:
         """The reference of ``car`` in ``scenario`` (its scripted racing-line plan)."""
-        from f1_marl.drivers.policies import CenterlinePolicy
-
         driver = CenterlinePolicy(
             scenario, car, line="min-curvature", margin=RACING_LINE_MARGIN_M, offset=None
         )

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from f1_marl.errors import F1MarlError
+from f1_marl.fileio import why_not_a_file
 
 #: the learner's action maps (f1_marl.rl.actions)
 ACTION_MAPS = ("env", "pedal", "line", "racing")
@@ -244,8 +245,6 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> TrainConfi
 def read_config_tables(path: str | Path) -> dict[str, Any]:
     """The parsed TOML tables of a config file (ConfigError naming a missing or
     malformed file)."""
-    from f1_marl.fileio import why_not_a_file
-
     path = Path(path)
     try:
         return tomllib.loads(path.read_text())

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from f1_marl.colors import car_colors
 from f1_marl.fileio import atomic_path
+from f1_marl.physics import STATE_NAMES
 
 
 def read_eval_csv(path: str | Path) -> dict[str, np.ndarray]:
@@ -87,8 +89,6 @@ def plot_against_solution(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from f1_marl.colors import car_colors
-    from f1_marl.physics import STATE_NAMES
 
     iv, iy, it = (STATE_NAMES.index(k) for k in ("v", "y", "t"))
     fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)

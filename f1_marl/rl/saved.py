@@ -139,6 +139,7 @@ class LearnedPolicy:
         self.action_map = meta.get("action_map", "env")
         self.line = None
         if self.action_map in ("line", "racing"):
+            # deferred: SB3
             from f1_marl.rl.actions import LINE_LOOKAHEAD_M, LineLaw, check_racing_settings
 
             if self.action_map == "racing":
@@ -166,7 +167,7 @@ class LearnedPolicy:
 
     def predict_batch(self, obs: np.ndarray) -> np.ndarray:
         """The env's normalized actions (n, 4) for raw observations (n, obs_size)."""
-        from f1_marl.rl.actions import to_env_actions
+        from f1_marl.rl.actions import to_env_actions  # deferred: SB3 (rl.actions)
 
         obs = np.asarray(obs)
         if obs.ndim != 2 or obs.shape[1] != self._mean.shape[0]:

@@ -34,6 +34,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNormalize
 
+from f1_marl.drivers.specs import batched_drivers
 from f1_marl.env.vec_env import F1VecEnv
 from f1_marl.errors import OutputPathError
 from f1_marl.fileio import atomic_path, atomic_write_text, folder_lock
@@ -46,6 +47,7 @@ from f1_marl.rl.actions import (
     to_env_actions,
 )
 from f1_marl.rl.config import ConfigError, TrainConfig, config_to_toml, load_config
+from f1_marl.rl.curves import plot_learning_curve
 from f1_marl.rl.saved import (
     CONFIG_FILE,
     META_FILE,
@@ -81,8 +83,6 @@ def make_vec_env(
     """The batched env of the run: every car a learner row, or, with opponents, only
     the learner's cars as rows (the others driven inside the env)."""
     if cfg.opponents:
-        from f1_marl.drivers.specs import batched_drivers
-
         drivers = batched_drivers(cfg.opponents, scenario)
         return F1VecEnv(scenario, n_races, seed=seed, opponents=drivers, **kwargs)
     return F1VecEnv(scenario, n_races, seed=seed, **kwargs)
@@ -490,8 +490,6 @@ def _curve(out: Path, say: Progress) -> None:
     if not path.is_file():
         return
     try:
-        from f1_marl.rl.curves import plot_learning_curve
-
         plot_learning_curve(path, out / "learning_curve.png")
     except ImportError as exc:
         say(f"no learning-curve figure ({exc})")

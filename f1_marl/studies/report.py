@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from f1_marl.fileio import inside
+from f1_marl.games.taxonomy import GameCosts, classify
 from f1_marl.ocp.solution import Solution
 from f1_marl.studies.overtakes import last_overtake, solution_overtakes
 from f1_marl.studies.situations import find_situations
@@ -105,8 +106,6 @@ def mirror_error(first: Solution, second: Solution) -> float:
 def games_study(out_dir: str | Path) -> dict[str, Any]:
     """Case study 2: the six games (Nash, SG A leads, SG B leads x B behind/ahead), the
     symmetry checks and the taxonomy (appendix B) for each start."""
-    from f1_marl.games.taxonomy import GameCosts, classify
-
     good, bad = sweep_results(out_dir)
     by_key: dict[tuple[str, str | None, str], tuple[dict, Solution]] = {}
     cases = []

@@ -22,6 +22,8 @@ import copy
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
+from f1_marl.games.game import GameNLP, block_order
+from f1_marl.games.response import ResponseSolvers
 from f1_marl.ocp.car_solver import build_data, build_digest
 from f1_marl.scenario import Scenario
 
@@ -36,8 +38,6 @@ def structure_key(scenario: Scenario, leaders: Sequence[str], options: object) -
     (:func:`~f1_marl.ocp.car_solver.build_data`), the leaders, the order of the cars'
     blocks (:func:`~f1_marl.games.game.block_order`: it follows the start times) and the
     IPOPT options (``repr``)."""
-    from f1_marl.games.game import block_order
-
     data = build_data(scenario)
     for car in data["cars"]:
         for key in START_FIELDS:
@@ -64,8 +64,6 @@ class SolverCache:
     def game_nlp(self, scenario: Scenario, leaders: Sequence[str], options: object):
         """A :class:`~f1_marl.games.game.GameNLP` of ``scenario`` with ``leaders``
         (primal) and the other cars as followers, built once per structure."""
-        from f1_marl.games.game import GameNLP
-
         key = structure_key(scenario, leaders, options)
         built = self.games.get(key)
         if built is None:
@@ -85,6 +83,4 @@ class SolverCache:
     def response_solvers(self, scenario: Scenario, options: object, progress, jobs: int):
         """A :class:`~f1_marl.games.response.ResponseSolvers` of ``scenario`` whose car
         solvers come from (and go into) :attr:`cars`."""
-        from f1_marl.games.response import ResponseSolvers
-
         return ResponseSolvers(scenario, options, progress, jobs, compiled=self.cars)

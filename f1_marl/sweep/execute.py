@@ -18,8 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from f1_marl.fileio import inside
+from f1_marl.games.kkt_start import start_from_laps
+from f1_marl.games.options import GameOptions
 from f1_marl.games.registry import solve_game
-from f1_marl.games.verify import within_tolerance
+from f1_marl.games.response import ResponseSolvers
+from f1_marl.games.strategy import replay_check
+from f1_marl.games.verify import verify_equilibrium, within_tolerance
+from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario
 from f1_marl.sweep.cache import SolverCache
 from f1_marl.sweep.spec import Case
@@ -43,8 +48,6 @@ def case_record_ok(record: dict[str, Any]) -> bool:
 
 
 def _game_options(case: Case):
-    from f1_marl.games.options import GameOptions
-
     options = GameOptions(verify=case.verify, exploit_tol=case.exploit_tol)
     if case.eps_schedule is not None:
         options = replace(options, eps_schedule=tuple(case.eps_schedule))
@@ -102,7 +105,6 @@ def replay_figures(solution, verified: bool | None) -> dict[str, Any]:
     (Monza, N = 250)."""
     if not (verified and solution.converged and len(solution.cars) > 1):
         return {}
-    from f1_marl.games.strategy import replay_check
 
     replay = replay_check(solution)
     return {"replay": replay} if replay["consistent"] else {
@@ -115,8 +117,6 @@ def neighbour_start(
     """The KKT start of ``case`` from its verified neighbour's solution
     (``case.start_from``, relative to ``out_dir``), by
     :func:`f1_marl.games.strategy.start_from_laps`. Returns the cars and a record."""
-    from f1_marl.games.kkt_start import start_from_laps
-    from f1_marl.ocp.solution import Solution
 
     path = inside(out_dir, case.start_from)
     neighbour = Solution.load(path)
@@ -136,8 +136,6 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
         car = scenario.car_or_first(case.car)
         return [("", solve_game("single", scenario, car=car, raise_on_failure=False))], {}
     if case.game == "ibr":
-        from f1_marl.games.verify import verify_equilibrium
-
         solution = solve_game("ibr", scenario, progress=progress)
         if case.verify:
             verify_equilibrium(solution, restarts=1)
@@ -172,8 +170,6 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
         )
     start_record = None
     if case.start_from is not None:
-        from f1_marl.games.response import ResponseSolvers
-
         t0 = time.perf_counter()
         kwargs.setdefault(
             "solvers", ResponseSolvers(scenario, options.car_solver, progress, options.jobs)
