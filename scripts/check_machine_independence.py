@@ -65,7 +65,7 @@ def digest(cars: dict) -> str:
 
 def solve_game(args: argparse.Namespace) -> dict:
     """The game of ``args`` solved here: what the summary compares."""
-    from f1_marl.evaluation import replay_solution
+    from f1_marl.env.replay import replay_solution
     from f1_marl.games.nash import solve_nash
     from f1_marl.games.options import GameOptions
     from f1_marl.scenario import load_scenario
