@@ -25,8 +25,9 @@ starts:
   :data:`NOISE_AMPLITUDE_M` either side, a new value every :data:`NOISE_SPACING_M`):
   a start in another basin of the same line, drawn the same on every machine (numpy's
   PCG64 and linear interpolation only, no CPU-dependent kernel). Why: the stored
-  default Nash's B has a response 3.74 ms faster than its lap that the other starts
-  reach only on some floating-point paths (issue 21);
+  default Nash's B has responses faster than its lap (3.74 ms, from the solo lap on one
+  floating-point path only; 116 ms, from ``noisy_solo:1``) that the five earlier
+  starts did not reach on every machine (issue 21, docs/benchmarks.md);
 
 then, optionally, restarts: a primal-only re-solve from the best result so far, kept
 while it improves by more than ``tol``.
