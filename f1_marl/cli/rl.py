@@ -16,7 +16,7 @@ from f1_marl.cli.output import progress_printer
 from f1_marl.distributed.rllib_train import load_rllib_config, train_rllib
 from f1_marl.drivers import exploit
 from f1_marl.drivers.policy_eval import evaluate_drivers
-from f1_marl.drivers.specs import resolve_all
+from f1_marl.drivers.specs import policy_usage, resolve_all
 from f1_marl.rl.config import ConfigError, load_config
 from f1_marl.rl.saved import read_scenario
 from f1_marl.scenario import load_scenario
@@ -72,8 +72,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
             action="append",
             default=[],
             metavar="CAR=SPEC",
-            help="one per car: nash, stackelberg:CAR, refined:CAR, single, centerline, racingline, "
-            "random[:SEED], ppo:PATH, sac:PATH, rllib:PATH",
+            help=f"one per car: {policy_usage()}",
         )
         p.add_argument(
             "--scenario",

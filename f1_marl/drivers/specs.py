@@ -15,6 +15,10 @@ spec                      driver
 ``rllib:PATH``            an RLlib policy folder (:mod:`f1_marl.distributed.rllib_policy`)
 ========================  ==========================================================
 
+Each kind is one entry of :data:`POLICY_KINDS` (name, factory, argument rule, usage,
+docs line); parsing and resolution look it up there, and
+:func:`register_policy_kind` adds one (the table above lists the built-in entries).
+
 Replays start the car at the solution's own start state (open loop: the controls are
 those of the solution's nodes). Equilibria come from the stored ``baselines/`` files
 when the scenario is theirs (same track, mesh, cars and starts; the stored Stackelberg
@@ -52,12 +56,6 @@ from f1_marl.games.stackelberg import solve_stackelberg
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario, scenario_to_dict
 
-SPEC_KINDS = (
-    "nash", "stackelberg", "refined", "single", "centerline", "racingline", "random", "ppo", "sac",
-    "rllib",
-)
-#: the scripted drivers' specs and their reference lines (CenterlinePolicy ``line``)
-SCRIPTED = {"centerline": "centerline", "racingline": "min-curvature"}
 REPLAY_KINDS = ("nash", "stackelberg", "refined", "single")
 Progress = Callable[[str], None]
 
@@ -83,16 +81,81 @@ class Driver:
         return self.solution is not None
 
 
+@dataclass(frozen=True)
+class PolicyKind:
+    """One kind of driver by name: ``factory(arg, car, scenario, spec=..., progress=...)
+    -> Driver`` builds the driver of ``car`` for the spec ``NAME[:arg]``; ``argument`` is
+    ``"none"``, ``"optional"`` or ``"required"`` (then ``needs`` says what, for the
+    error); ``usage`` is how the spec is written (``stackelberg:CAR``), ``doc`` its line
+    of the table; ``batched``: whether it drives a batched opponent
+    (:func:`batched_drivers`)."""
+
+    name: str
+    factory: Callable[..., Driver]
+    doc: str
+    argument: str = "none"
+    needs: str = "an argument"
+    usage: str = ""
+    batched: bool = True
+
+
+#: the policy kinds by name, in the order of the module docstring's table
+POLICY_KINDS: dict[str, PolicyKind] = {}
+ARGUMENT_RULES = ("none", "optional", "required")
+
+
+def register_policy_kind(
+    name: str,
+    factory: Callable[..., Driver],
+    doc: str,
+    *,
+    argument: str = "none",
+    needs: str = "an argument",
+    usage: str = "",
+    batched: bool = True,
+    replace: bool = False,
+) -> PolicyKind:
+    """Add the policy kind ``name`` (see :class:`PolicyKind`): specs ``name`` or
+    ``name:ARG`` then resolve through ``factory`` wherever a policy spec is read
+    (training opponents, evaluation, exploitability, the command line)."""
+    key = str(name).strip().lower()
+    if not key or ":" in key:
+        raise PolicySpecError(f"policy kind {name!r}: a name without ':' is needed")
+    if argument not in ARGUMENT_RULES:
+        raise PolicySpecError(
+            f"policy kind {name!r}: argument must be one of {ARGUMENT_RULES}, got {argument!r}"
+        )
+    if key in POLICY_KINDS and not replace:
+        raise PolicySpecError(f"policy kind {key!r} is already registered (replace=True)")
+    entry = PolicyKind(key, factory, doc, argument, needs, usage or key, batched)
+    POLICY_KINDS[key] = entry
+    return entry
+
+
+def policy_usage() -> str:
+    """The registered kinds as written in a spec (``nash, stackelberg:CAR, ...``)."""
+    return ", ".join(k.usage for k in POLICY_KINDS.values())
+
+
+def policy_kind(kind: str, text: str | None = None) -> PolicyKind:
+    """The registered kind ``kind`` (a PolicySpecError naming the known ones if none)."""
+    entry = POLICY_KINDS.get(kind)
+    if entry is None:
+        shown = kind if text is None else text
+        raise PolicySpecError(
+            f"policy spec {shown!r}: unknown kind {kind!r}; known: {tuple(POLICY_KINDS)}"
+        )
+    return entry
+
+
 def parse_spec(text: str) -> tuple[str, str]:
     """(kind, argument) of a spec such as ``stackelberg:A`` or ``ppo:baselines/x``."""
     kind, _, arg = str(text).strip().partition(":")
     kind = kind.lower()
-    if kind not in SPEC_KINDS:
-        raise PolicySpecError(f"policy spec {text!r}: unknown kind {kind!r}; known: {SPEC_KINDS}")
-    if kind in ("stackelberg", "refined", "ppo", "sac", "rllib") and not arg:
-        what = "a leading car" if kind in ("stackelberg", "refined") else "a model folder"
-        raise PolicySpecError(f"policy spec {text!r}: {kind} needs {what} ({kind}:...)")
-    if kind in ("nash", "single", "centerline", "racingline") and arg:
+    entry = policy_kind(kind, text)
+    if entry.argument == "required" and not arg:
+        raise PolicySpecError(f"policy spec {text!r}: {kind} needs {entry.needs} ({kind}:...)")
+    if entry.argument == "none" and arg:
         raise PolicySpecError(f"policy spec {text!r}: {kind} takes no argument")
     return kind, arg
 
@@ -101,34 +164,118 @@ def resolve(spec: str, car: str, scenario: Scenario, *, progress: Progress | Non
     """The driver of ``car`` in ``scenario`` for ``spec`` (see the module docstring)."""
     kind, arg = parse_spec(spec)
     scenario.car(car)  # names the cars if absent
-    if kind in REPLAY_KINDS:
+    return POLICY_KINDS[kind].factory(arg, car, scenario, spec=spec, progress=progress)
+
+
+def _replay_factory(kind: str) -> Callable[..., Driver]:
+    def make(
+        arg: str, car: str, scenario: Scenario, *, spec: str, progress: Progress | None = None
+    ) -> Driver:
         solution = replayed_solution(kind, arg, car, scenario, progress=progress)
         assert solution is not None
         return Driver(
             spec, car, ReplayPolicy(solution, car), solution, start_of(solution, [car])[car]
         )
-    if kind in SCRIPTED:
-        line = SCRIPTED[kind]
+
+    return make
+
+
+def _scripted_factory(line: str) -> Callable[..., Driver]:
+    def make(arg: str, car: str, scenario: Scenario, *, spec: str, **ctx: Any) -> Driver:
         offset = 2.5 if line == "centerline" else None
         return Driver(spec, car, CenterlinePolicy(scenario, car, line=line, offset=offset))
-    if kind == "random":
-        try:
-            seed = int(arg) if arg else None
-        except ValueError:
-            raise PolicySpecError(f"policy spec {spec!r}: the seed must be an integer") from None
-        return Driver(spec, car, RandomPolicy(seed))
-    from f1_marl.rl.saved import LearnedPolicy  # torch only for learned drivers
 
+    return make
+
+
+def _random(arg: str, car: str, scenario: Scenario, *, spec: str, **ctx: Any) -> Driver:
+    try:
+        seed = int(arg) if arg else None
+    except ValueError:
+        raise PolicySpecError(f"policy spec {spec!r}: the seed must be an integer") from None
+    return Driver(spec, car, RandomPolicy(seed))
+
+
+def _model_folder(spec: str, arg: str) -> Path:
     folder = Path(arg)
     if not folder.is_dir():
         raise PolicySpecError(f"policy spec {spec!r}: no model folder {folder}")
-    if kind == "rllib":  # Ray only for RLlib policies
-        from f1_marl.distributed.rllib_policy import RLlibPolicy
+    return folder
 
-        return Driver(spec, car, RLlibPolicy(folder, car))
-    policy = LearnedPolicy(folder, kind)
-    check_model_fits(spec, folder, scenario)
-    return Driver(spec, car, policy)
+
+def _learned_factory(algo: str) -> Callable[..., Driver]:
+    def make(arg: str, car: str, scenario: Scenario, *, spec: str, **ctx: Any) -> Driver:
+        from f1_marl.rl.saved import LearnedPolicy  # torch only for learned drivers
+
+        folder = _model_folder(spec, arg)
+        policy = LearnedPolicy(folder, algo)
+        check_model_fits(spec, folder, scenario)
+        return Driver(spec, car, policy)
+
+    return make
+
+
+def _rllib(arg: str, car: str, scenario: Scenario, *, spec: str, **ctx: Any) -> Driver:
+    folder = _model_folder(spec, arg)
+    # Ray only for RLlib policies
+    from f1_marl.distributed.rllib_policy import RLlibPolicy
+
+    return Driver(spec, car, RLlibPolicy(folder, car))
+
+
+for _name, _usage, _doc in (
+    ("nash", "nash", "the car's Nash-equilibrium controls replayed (open loop)"),
+    ("stackelberg", "stackelberg:CAR", "the Stackelberg game with CAR leading, replayed"),
+    ("refined", "refined:CAR", "the refined Stackelberg game (algorithm 1) with CAR leading"),
+    ("single", "single", "the car's solo optimum (minimum lap alone) replayed"),
+):
+    register_policy_kind(
+        _name,
+        _replay_factory(_name),
+        _doc,
+        argument="required" if ":" in _usage else "none",
+        needs="a leading car",
+        usage=_usage,
+    )
+register_policy_kind(
+    "centerline",
+    _scripted_factory("centerline"),
+    "the scripted CenterlinePolicy on the centerline",
+    batched=False,
+)
+register_policy_kind(
+    "racingline",
+    _scripted_factory("min-curvature"),
+    "the same scripted driver on the minimum-curvature line",
+    batched=False,
+)
+register_policy_kind(
+    "random",
+    _random,
+    "uniform random normalized actions (seed SEED)",
+    argument="optional",
+    usage="random[:SEED]",
+)
+for _name, _doc in (
+    ("ppo", "a saved PPO model folder (f1_marl.rl.saved)"),
+    ("sac", "a saved SAC model folder (f1_marl.rl.saved)"),
+):
+    register_policy_kind(
+        _name,
+        _learned_factory(_name),
+        _doc,
+        argument="required",
+        needs="a model folder",
+        usage=f"{_name}:PATH",
+    )
+register_policy_kind(
+    "rllib",
+    _rllib,
+    "an RLlib policy folder (f1_marl.distributed.rllib_policy)",
+    argument="required",
+    needs="a model folder",
+    usage="rllib:PATH",
+)
 
 
 def check_model_fits(spec: str, folder: Path, scenario: Scenario) -> None:
@@ -282,7 +429,7 @@ def batched_drivers(
     out: dict[str, BatchedReplay | BatchedPolicy] = {}
     for car, spec in specs.items():
         kind, arg = parse_spec(spec)
-        if kind in SCRIPTED:
+        if not POLICY_KINDS[kind].batched:
             raise PolicySpecError(
                 f"opponent {car}={spec!r}: the scripted drivers are not batched; "
                 "use a replay (nash, single, ...), a model or random, or SingleCarEnv"

@@ -35,7 +35,7 @@ call :func:`to_env_actions`, the one implementation.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -54,10 +54,9 @@ from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GA
 from f1_marl.errors import F1MarlError
 from f1_marl.physics import centerline_speed, external_power, mguk_mech_power
 from f1_marl.physics.powertrain import fuel_and_brake_for, usable_gearbox_power
-from f1_marl.rl.config import ACTION_MAPS
 from f1_marl.sim.core import mguk_dc_from_normalized, normalized_from_fuel_and_brake
 
-#: the maps whose lateral action comes from :class:`LineLaw` (raw observations needed)
+#: the maps :class:`LineLaw` drives (registered with ``law=True``: raw observations needed)
 LAW_MAPS = ("line", "racing")
 #: the ``"racing"`` map's residual ranges: speed goal v_ref (1 + 0.1 r), so that the
 #: learner can exceed the plan's margins (grip 0.9, braking 0.7) or back off; position
@@ -88,12 +87,7 @@ def racing_settings() -> dict[str, float]:
 def check_racing_settings(saved: object, where: str) -> None:
     """Raise unless a model's saved ``"racing"`` constants are this version's (a model
     trained with other constants would be driven by another map)."""
-    now = racing_settings()
-    if saved != now:
-        raise ActionMapError(
-            f"{where}: the model's 'racing' map constants {saved!r} differ from this "
-            f"version's {now!r}"
-        )
+    check_settings("racing", saved, where)
 
 
 class ActionMapError(F1MarlError, ValueError):
@@ -101,12 +95,61 @@ class ActionMapError(F1MarlError, ValueError):
     observations, a preview at 0 m, one set of vehicle constants per row)."""
 
 
+@dataclass(frozen=True)
+class ActionMap:
+    """One action map: ``size`` learner actions, turned into the env's normalized
+    actions (n, 4) by ``convert(actions, obs, line)`` (actions clipped to [-1, 1];
+    ``obs`` the rows' raw observations and ``line`` the :class:`LineLaw`, both given
+    when ``law``); ``settings()`` its constants saved with a model (meta.json under the
+    map's name, checked on loading), None if it has none; ``doc`` its docs line."""
+
+    name: str
+    size: int
+    convert: Callable[[np.ndarray, np.ndarray | None, LineLaw | None], np.ndarray]
+    doc: str
+    law: bool = False
+    settings: Callable[[], dict[str, float]] | None = None
+
+
+#: the action maps by name (see the module docstring)
+ACTION_MAPS: dict[str, ActionMap] = {}
+
+
+def register_action_map(entry: ActionMap, *, replace: bool = False) -> ActionMap:
+    """Add an action map: ``train.action_map``, model folders and training find it by
+    its name from then on."""
+    if entry.name in ACTION_MAPS and not replace:
+        raise ActionMapError(f"action map {entry.name!r} is already registered (replace=True)")
+    ACTION_MAPS[entry.name] = entry
+    return entry
+
+
+def action_map(mapping: str) -> ActionMap:
+    """The registered map ``mapping`` (an ActionMapError naming the known ones if none)."""
+    entry = ACTION_MAPS.get(mapping)
+    if entry is None:
+        raise ActionMapError(f"action map must be one of {tuple(ACTION_MAPS)}, got {mapping!r}")
+    return entry
+
+
 def action_size(mapping: str) -> int:
     """Number of learner actions of ``mapping``."""
-    sizes = {"env": 4, "pedal": 3, "line": 3, "racing": 3}
-    if mapping not in sizes:
-        raise ActionMapError(f"action map must be one of {ACTION_MAPS}, got {mapping!r}")
-    return sizes[mapping]
+    return action_map(mapping).size
+
+
+def check_settings(mapping: str, saved: object, where: str) -> None:
+    """Raise unless a model's saved constants of ``mapping`` (meta.json under its name)
+    are this version's (a model trained with other constants would be driven by
+    another map); nothing for a map without constants."""
+    entry = action_map(mapping)
+    if entry.settings is None:
+        return
+    now = entry.settings()
+    if saved != now:
+        raise ActionMapError(
+            f"{where}: the model's {mapping!r} map constants {saved!r} differ from this "
+            f"version's {now!r}"
+        )
 
 
 @dataclass(frozen=True)
@@ -349,23 +392,62 @@ def to_env_actions(
     ``"line"`` and ``"racing"`` also need the rows' raw observations ``obs`` and the
     ``line`` law (:meth:`LineLaw.for_scenario` of that map)."""
     a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-    if mapping == "env":
-        return a
-    action_size(mapping)
+    entry = action_map(mapping)
+    if entry.law and (obs is None or line is None):
+        raise ActionMapError(f"the {mapping!r} action map needs the raw observations and its law")
+    return entry.convert(a, obs, line)
+
+
+def _pedal_axis(a: np.ndarray) -> np.ndarray:
+    """(n, 4) with throttle, MGU-K and brake from the pedal axis a[:, 0] and a[:, 1]."""
     pedal = a[:, 0]
     out = np.empty((a.shape[0], 4))
     out[:, 0] = 2.0 * np.maximum(pedal, 0.0) - 1.0
     out[:, 1] = a[:, 1]
     out[:, 2] = 2.0 * np.maximum(-pedal, 0.0) - 1.0
-    if mapping in LAW_MAPS and (obs is None or line is None):
-        raise ActionMapError(f"the {mapping!r} action map needs the raw observations and its law")
-    if mapping == "racing":
-        out[:, 0], out[:, 2], out[:, 3] = line.racing(a, obs)
-    elif mapping == "line":
-        out[:, 3] = line.lateral(a[:, 2], obs)
-    else:
-        out[:, 3] = a[:, 2]
     return out
+
+
+def _env_map(a: np.ndarray, obs: np.ndarray | None, line: LineLaw | None) -> np.ndarray:
+    return a
+
+
+def _pedal_map(a: np.ndarray, obs: np.ndarray | None, line: LineLaw | None) -> np.ndarray:
+    out = _pedal_axis(a)
+    out[:, 3] = a[:, 2]
+    return out
+
+
+def _line_map(a: np.ndarray, obs: np.ndarray | None, line: LineLaw | None) -> np.ndarray:
+    assert obs is not None and line is not None
+    out = _pedal_axis(a)
+    out[:, 3] = line.lateral(a[:, 2], obs)
+    return out
+
+
+def _racing_map(a: np.ndarray, obs: np.ndarray | None, line: LineLaw | None) -> np.ndarray:
+    assert obs is not None and line is not None
+    out = _pedal_axis(a)
+    out[:, 0], out[:, 2], out[:, 3] = line.racing(a, obs)
+    return out
+
+
+for _entry in (
+    ActionMap("env", 4, _env_map, "the env's own four actions (throttle, mguk, brake, lateral)"),
+    ActionMap("pedal", 3, _pedal_map, "one pedal axis (throttle > 0, brake < 0), mguk, lateral"),
+    ActionMap(
+        "line", 3, _line_map, "pedal, mguk and a target position across the width", law=True
+    ),
+    ActionMap(
+        "racing",
+        3,
+        _racing_map,
+        "speed, mguk and offset residuals around the scripted racing line",
+        law=True,
+        settings=racing_settings,
+    ),
+):
+    register_action_map(_entry)
 
 
 class MappedActions(VecEnvWrapper):

@@ -19,9 +19,6 @@ from typing import Any
 from f1_marl.errors import F1MarlError
 from f1_marl.fileio import why_not_a_file
 
-#: the learner's action maps (f1_marl.rl.actions)
-ACTION_MAPS = ("env", "pedal", "line", "racing")
-
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -79,7 +76,7 @@ class TrainConfig:
     eval_races: int = 16
     checkpoint_every: int = 1_000_000  # steps between checkpoints (0: only at the end)
     torch_threads: int = 1
-    action_map: str = "pedal"  # learner actions: one of ACTION_MAPS (f1_marl.rl.actions)
+    action_map: str = "pedal"  # learner actions: a name of f1_marl.rl.actions.ACTION_MAPS
     hyper: dict[str, Any] = field(default_factory=dict)  # algorithm keyword arguments
 
     def algo_kwargs(self) -> dict[str, Any]:
@@ -107,9 +104,13 @@ def check_config(cfg: TrainConfig, source: str) -> TrainConfig:
             raise ConfigError(f"{source}: train.{name} must be an integer >= 0, got {value!r}")
     if not (isinstance(cfg.max_wall_s, int | float) and cfg.max_wall_s > 0):
         raise ConfigError(f"{source}: train.max_wall_s must be > 0, got {cfg.max_wall_s!r}")
+    # deferred: SB3 (rl.actions, the action-map registry; this module imports no torch)
+    from f1_marl.rl.actions import ACTION_MAPS
+
     if cfg.action_map not in ACTION_MAPS:
         raise ConfigError(
-            f"{source}: train.action_map must be one of {ACTION_MAPS}, got {cfg.action_map!r}"
+            f"{source}: train.action_map must be one of {tuple(ACTION_MAPS)}, "
+            f"got {cfg.action_map!r}"
         )
     if cfg.algo == "sac" and not cfg.single_car:
         raise ConfigError(f"{source}: train.single_car must name the car SAC drives")

@@ -138,12 +138,13 @@ class LearnedPolicy:
             self._clip = float(norm["clip_obs"])
         self.action_map = meta.get("action_map", "env")
         self.line = None
-        if self.action_map in ("line", "racing"):
-            # deferred: SB3
-            from f1_marl.rl.actions import LINE_LOOKAHEAD_M, LineLaw, check_racing_settings
+        # deferred: SB3 (rl.actions, the action-map registry)
+        from f1_marl.rl.actions import ACTION_MAPS, LINE_LOOKAHEAD_M, LineLaw, check_settings
 
-            if self.action_map == "racing":
-                check_racing_settings(meta.get("racing"), str(folder))
+        entry = ACTION_MAPS.get(self.action_map)  # an unknown one fails on predicting
+        if entry is not None:
+            check_settings(entry.name, meta.get(entry.name), str(folder))
+        if entry is not None and entry.law:
             self.line = LineLaw.for_scenario(
                 read_scenario(folder),
                 meta.get("learners"),

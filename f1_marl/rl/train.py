@@ -39,11 +39,10 @@ from f1_marl.env.vec_env import F1VecEnv
 from f1_marl.errors import OutputPathError
 from f1_marl.fileio import atomic_path, atomic_write_text, folder_lock
 from f1_marl.rl.actions import (
-    LAW_MAPS,
     LINE_LOOKAHEAD_M,
     LineLaw,
     MappedActions,
-    racing_settings,
+    action_map,
     to_env_actions,
 )
 from f1_marl.rl.config import ConfigError, TrainConfig, config_to_toml, load_config
@@ -91,9 +90,15 @@ def make_vec_env(
 def line_law(cfg: TrainConfig, scenario: Scenario, env: F1VecEnv) -> LineLaw | None:
     """The ``"line"`` or ``"racing"`` action map's law for the learner rows of ``env``
     (None for the other maps)."""
-    if cfg.action_map not in LAW_MAPS:
+    if not action_map(cfg.action_map).law:
         return None
     return LineLaw.for_scenario(scenario, env.learners, mapping=cfg.action_map)
+
+
+def _map_settings(mapping: str) -> dict[str, Any]:
+    """The action map's constants for meta.json (under its name; none if it has none)."""
+    entry = action_map(mapping)
+    return {entry.name: entry.settings()} if entry.settings is not None else {}
 
 
 class TimedVecEnv(VecEnvWrapper):
@@ -304,7 +309,7 @@ def _train(
         "opponents": cfg.opponents,
         "action_map": cfg.action_map,
         **({"line_lookahead_m": LINE_LOOKAHEAD_M} if line is not None else {}),
-        **({"racing": racing_settings()} if cfg.action_map == "racing" else {}),
+        **_map_settings(cfg.action_map),
         "eval": last,
         "interrupted": interrupted,
     }
