@@ -30,6 +30,7 @@ from f1_marl.fileio import append_jsonl, read_jsonl
 from f1_marl.games.nash import solve_nash
 from f1_marl.games.options import GameOptions
 from f1_marl.games.refine import solve_refined
+from f1_marl.games.runner import part_name
 from f1_marl.games.stackelberg import solve_stackelberg
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario, load_scenario
@@ -149,7 +150,7 @@ def run_case(
         },
         "taxonomy": None if refined.classification is None else refined.classification.case,
     }
-    return rec, [(f"{case}_{k}{'_' + ld if ld else ''}", g) for k, ld, g in refined.games()]
+    return rec, [(f"{case}_{part_name(k, ld)}", g) for k, ld, g in refined.games()]
 
 
 def compare(out: Path) -> dict:

@@ -18,6 +18,7 @@ from pathlib import Path
 from f1_marl.env.replay import replay_solution
 from f1_marl.fileio import atomic_write_text
 from f1_marl.games.refine import solve_refined
+from f1_marl.games.runner import baseline_name
 from f1_marl.games.taxonomy import GameCosts, classify
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import load_scenario
@@ -35,8 +36,8 @@ def solve_and_save() -> None:
         print(f"[{time.perf_counter() - t0:6.1f} s] {text}", flush=True)
 
     refined = solve_refined(scenario, progress=say)
-    for _, leader, sol in refined.games():
-        sol.save(OUT / ("nash" if leader is None else f"stackelberg_{leader}_leads"))
+    for kind, leader, sol in refined.games():
+        sol.save(OUT / baseline_name(kind, leader))
 
 
 def write_readme() -> None:

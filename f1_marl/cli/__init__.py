@@ -30,9 +30,10 @@ from f1_marl.errors import (
 )
 from f1_marl.fileio import check_writable_dir, dumps_strict, file_part, folder_lock, inside
 from f1_marl.games.options import GameOptions
-from f1_marl.games.registry import game_names, solve_game
+from f1_marl.games.registry import game_names
 from f1_marl.games.response import ResponseSolvers
-from f1_marl.games.verify import combined_verdict, judge_verification, verify_equilibrium
+from f1_marl.games.runner import run_game
+from f1_marl.games.verify import combined_verdict
 from f1_marl.ocp.solution import Solution
 from f1_marl.ocp.solver import SolverOptions
 from f1_marl.scenario import Scenario, load_scenario, on_preset
@@ -311,7 +312,6 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     """The solve of ``cmd_solve``, with ``out``'s lock held."""
     from dataclasses import replace
 
-
     say = progress_printer(args.quiet)
     stem = f"{args.game}_{file_part(Path(scenario.track_name).stem, 'track')}"
     if args.game == "stackelberg":
@@ -330,9 +330,10 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     )
     if args.game == "single":
         car = scenario.car_or_first(args.car)
-        solution = solve_game(
-            "single", scenario, car=car, options=replace(car_opts, verbose=not args.quiet)
-        )
+        solution = run_game(
+            "single", scenario, car=car, car_options=replace(car_opts, verbose=not args.quiet),
+            raise_on_failure=True,
+        ).solution
         summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say), args.checks)
         energy = solution.cars[car].energy_summary()
         say(
@@ -358,39 +359,30 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
     if args.eps:
         game_opts = replace(game_opts, eps_schedule=tuple(args.eps))
     if args.game == "ibr":
-
-        solvers = ResponseSolvers(scenario, car_opts, say, game_opts.jobs)
-        solution = solve_game("ibr", scenario, solvers=solvers, progress=say)
-        if not args.no_verify:
-            verify_equilibrium(solution, restarts=1, solvers=solvers)
-            judge_verification(solution, game_opts.exploit_tol)
-    elif args.game in ("nash", "stackelberg"):
-        leader = {"leader": args.leader} if args.game == "stackelberg" else {}
-        solution = solve_game(
-            args.game, scenario, options=game_opts, progress=say, raise_on_failure=False, **leader
+        result = run_game(
+            "ibr", scenario, options=game_opts, progress=say, verify=not args.no_verify,
+            solvers=ResponseSolvers(scenario, car_opts, say, game_opts.jobs),
         )
-        if args.game == "stackelberg":
-            stem += f"_{solution.meta['leader']}"
     else:
-        refined = solve_game(
-            "refined", scenario, options=game_opts, progress=say, raise_on_failure=False
-        )
+        leader = args.leader if args.game == "stackelberg" else None
+        result = run_game(args.game, scenario, options=game_opts, leader=leader, progress=say)
+    if args.game == "refined":
         games = []
-        for kind, leader, sol in refined.games():
-            part = f"{stem}_{kind}" + (f"_{leader}" if leader else "")
-            games.append(_summary(sol, _save(sol, out, part, not args.no_plot, say), args.checks))
+        for part in result.parts:
+            path = _save(part.solution, out, stem + part.label("_"), not args.no_plot, say)
+            games.append(_summary(part.solution, path, args.checks))
             _print_result(games[-1], say)
         summary = dict(games[0])
         summary.update(game="refined", games=games, converged=all(g["converged"] for g in games))
         summary["verified"] = combined_verdict(g.get("verified") for g in games)
-        if refined.classification is not None:
-            summary["taxonomy"] = {
-                "case": refined.classification.case,
-                "equilibrium": refined.classification.equilibrium,
-                "explanation": refined.classification.explanation,
-            }
-            say(f"taxonomy: {refined.classification.case} ({refined.classification.explanation})")
+        taxonomy = result.taxonomy()
+        if taxonomy is not None:
+            summary["taxonomy"] = taxonomy
+            say(f"taxonomy: {taxonomy['case']} ({taxonomy['explanation']})")
         return summary
+    solution = result.solution
+    if args.game == "stackelberg":
+        stem += f"_{result.parts[0].leader}"
     summary = _summary(solution, _save(solution, out, stem, not args.no_plot, say), args.checks)
     _print_result(summary, say)
     return summary

@@ -49,10 +49,7 @@ from f1_marl.drivers.policies import (
     start_of,
 )
 from f1_marl.errors import F1MarlError
-from f1_marl.games.nash import solve_nash
-from f1_marl.games.refine import solve_refined
-from f1_marl.games.single import solve_single
-from f1_marl.games.stackelberg import solve_stackelberg
+from f1_marl.games.runner import baseline_name, run_game
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario, scenario_to_dict
 
@@ -329,7 +326,7 @@ def replayed_solution(
     instead of solving when ``solve`` is false)."""
     if arg:
         scenario.car(arg)  # the leader must be a car of the scenario
-    stem = {"nash": "nash", "single": f"single_{car}"}.get(kind, f"stackelberg_{arg}_leads")
+    stem = f"single_{car}" if kind == "single" else baseline_name(kind, arg)
     if kind != "single" and stem in baseline_names():
         stored = load_baseline(stem)
         if solution_key(stored.scenario) == solution_key(scenario):
@@ -350,14 +347,16 @@ def replayed_solution(
 def _solve(
     kind: str, arg: str, car: str, scenario: Scenario, progress: Progress | None
 ) -> Solution:
-    if kind == "single":
-        return solve_single(scenario, car)
-    if kind == "nash":
-        return solve_nash(scenario, progress=progress)
-    if kind == "stackelberg":
-        return solve_stackelberg(scenario, arg, progress=progress)
-
-    return solve_refined(scenario, leaders=(arg,), progress=progress).stackelberg[arg]
+    """Solve the game a replay spec plays (:func:`f1_marl.games.runner.run_game`;
+    a solver failure raises): ``refined:CAR`` is the refined set with CAR leading."""
+    if kind == "refined":
+        result = run_game(
+            "refined", scenario, progress=progress, leaders=(arg,), raise_on_failure=True
+        )
+        return next(p.solution for p in result.parts if p.leader == arg)
+    return run_game(
+        kind, scenario, car=car, leader=arg or None, progress=progress, raise_on_failure=True
+    ).solution
 
 
 def solution_key(scenario: Scenario) -> str:

@@ -20,10 +20,10 @@ from typing import Any
 from f1_marl.fileio import inside
 from f1_marl.games.kkt_start import start_from_laps
 from f1_marl.games.options import GameOptions
-from f1_marl.games.registry import solve_game
 from f1_marl.games.response import ResponseSolvers
+from f1_marl.games.runner import run_game
 from f1_marl.games.strategy import replay_check
-from f1_marl.games.verify import verify_equilibrium, within_tolerance
+from f1_marl.games.verify import within_tolerance
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario
 from f1_marl.sweep.cache import SolverCache
@@ -131,30 +131,19 @@ def neighbour_start(
 
 def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: Progress | None,
            out_dir: Path):
-    """[(file label, Solution)] of the case, and extra record fields."""
+    """The case's game parts (:class:`f1_marl.games.runner.GamePart`: solution and
+    file label) and extra record fields."""
     if case.game == "single":
-        car = scenario.car_or_first(case.car)
-        return [("", solve_game("single", scenario, car=car, raise_on_failure=False))], {}
+        return run_game("single", scenario, car=case.car).parts, {}
     if case.game == "ibr":
-        solution = solve_game("ibr", scenario, progress=progress)
-        if case.verify:
-            verify_equilibrium(solution, restarts=1)
-        return [("", solution)], {}
+        result = run_game("ibr", scenario, progress=progress, verify=case.verify, judge=False)
+        return result.parts, {}
     options = _game_options(case)
     if case.game == "refined":
-        refined = solve_game(
-            "refined", scenario, options=options, progress=progress, raise_on_failure=False
-        )
-        parts = [(f".{kind}" + (f"_{leader}" if leader else ""), sol)
-                 for kind, leader, sol in refined.games()]
-        extra = {}
-        if refined.classification is not None:
-            c = refined.classification
-            extra["taxonomy"] = {
-                "case": c.case, "equilibrium": c.equilibrium, "explanation": c.explanation
-            }
-        return parts, extra
-    kwargs: dict[str, Any] = {"options": options, "progress": progress, "raise_on_failure": False}
+        result = run_game("refined", scenario, options=options, progress=progress)
+        taxonomy = result.taxonomy()
+        return result.parts, ({} if taxonomy is None else {"taxonomy": taxonomy})
+    kwargs: dict[str, Any] = {"options": options, "progress": progress}
     leaders: tuple[str, ...] = ()
     if case.game == "stackelberg":
         kwargs["leader"] = scenario.car_or_first(case.leader)
@@ -179,12 +168,13 @@ def _solve(case: Case, scenario: Scenario, cache: SolverCache | None, progress: 
         )
         start_record["start_s"] = time.perf_counter() - t0
         extra["start_case"] = case.start_case
-    solution = solve_game(case.game, scenario, **kwargs)
+    parts = run_game(case.game, scenario, **kwargs).parts
+    solution = parts[0].solution
     if start_record is not None:
         solution.meta["start"] = start_record
         solution.stats["start_s"] = start_record["start_s"]
         solution.stats["total_s"] = solution.stats.get("total_s", 0.0) + start_record["start_s"]
-    return [("", solution)], extra
+    return parts, extra
 
 
 def run_case(
@@ -222,9 +212,10 @@ def run_case(
         )
         return record
     saved = []
-    for label, solution in parts:
-        path = solution.save(inside(folder, f"{case.name}{label}.npz"))
-        saved.append({"part": label.lstrip(".") or case.game, "solution": str(path.relative_to(out_dir)),
+    for part in parts:
+        solution = part.solution
+        path = solution.save(inside(folder, f"{case.name}{part.label('.')}.npz"))
+        saved.append({"part": part.name or case.game, "solution": str(path.relative_to(out_dir)),
                       **solution_figures(solution, case.exploit_tol)})
     record.update({k: v for k, v in saved[0].items() if k != "part"})
     if len(saved) > 1:
