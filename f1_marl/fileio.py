@@ -7,7 +7,8 @@ new complete one, never a torn one:
 
 * :func:`atomic_path` - a temporary path in the target's folder, fsynced and renamed
   over the target (``os.replace``) on success, removed on any exception;
-  :func:`atomic_write_bytes` / :func:`atomic_write_text` on top of it.
+  :func:`atomic_write_bytes` / :func:`atomic_write_text` on top of it;
+  :func:`save_figure` - a figure's folder made and the figure saved atomically.
 * :func:`append_jsonl` - one complete JSON line per call, written with a single
   ``os.write`` on an ``O_APPEND`` descriptor and fsynced: readers see whole lines.
 * :func:`read_jsonl` - the records of a JSON-lines file; a torn last line (the trace of
@@ -252,6 +253,17 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 def atomic_write_text(path: str | Path, text: str, encoding: str = "utf-8") -> Path:
     """Write ``text`` to ``path`` atomically (see :func:`atomic_path`); returns the path."""
     return atomic_write_bytes(path, text.encode(encoding))
+
+
+def save_figure(fig: Any, path: str | Path, **savefig: Any) -> Path:
+    """Save the matplotlib figure ``fig`` to ``path`` atomically (see
+    :func:`atomic_path`), its folder made first; ``savefig`` go to ``fig.savefig``
+    (dpi, format, bbox_inches). Returns the path. The one rule of every figure file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:  # an interrupted save keeps the previous file
+        fig.savefig(tmp, **savefig)
+    return path
 
 
 def json_safe(value: Any, *, keep_nonfinite: bool = False) -> Any:

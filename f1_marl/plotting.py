@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from f1_marl.colors import CAR_COLORS, OTHER_COLORS, car_colors
-from f1_marl.fileio import atomic_path
+from f1_marl.fileio import save_figure
 from f1_marl.track import find_corners
 
 if TYPE_CHECKING:
@@ -42,10 +42,7 @@ def _new_figure(width: float, height: float) -> Figure:
 
 def _finish(fig: Figure, path: str | Path | None) -> Figure:
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp:  # an interrupted save keeps the previous file
-            fig.savefig(tmp, format="png")
+        save_figure(fig, path, format="png")
     return fig
 
 

@@ -35,7 +35,7 @@ from f1_marl.games.response import ResponseSolvers
 from f1_marl.games.runner import run_game
 from f1_marl.games.verify import combined_verdict
 from f1_marl.ocp.solution import Solution
-from f1_marl.ocp.solver import SolverOptions
+from f1_marl.ocp.solver import LINEAR_SOLVER, SolverOptions, game_solver_options
 from f1_marl.scenario import Scenario, load_scenario, on_preset
 from f1_marl.sweep import load_sweep, run_sweep
 from f1_marl.track import load_track
@@ -107,7 +107,7 @@ def _parser() -> argparse.ArgumentParser:
         help="nash: return the start point, without the KKT solve, when it is a fixed point "
         "of the best responses that passes the verification and replays",
     )
-    solve.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    solve.add_argument("--linear-solver", default=LINEAR_SOLVER, help="IPOPT linear solver")
     solve.add_argument(
         "--ipopt",
         type=ipopt_option,
@@ -349,9 +349,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
         verify=not args.no_verify,
         car_solver=car_opts,
         game_solver=with_ipopt(
-            replace(GameOptions().game_solver, linear_solver=args.linear_solver),
-            args.ipopt,
-            args.max_iter,
+            game_solver_options(linear_solver=args.linear_solver), args.ipopt, args.max_iter
         ),
         jobs=args.jobs or os.cpu_count() or 1,
         start_fixed_point=args.start_fixed_point,

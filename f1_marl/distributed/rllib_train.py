@@ -51,9 +51,9 @@ from f1_marl.rl.config import (
     config_to_toml,
     read_config_tables,
 )
-from f1_marl.rl.saved import CONFIG_FILE, SCENARIO_FILE, versions
+from f1_marl.rl.saved import CONFIG_FILE, versions, write_common_files
 from f1_marl.rl.vec_eval import evaluate_vec
-from f1_marl.scenario import Scenario, scenario_to_dict
+from f1_marl.scenario import Scenario
 
 Progress = Callable[[str], None]
 CHECKPOINT = "checkpoint"  # as f1_marl.rl.train's
@@ -165,13 +165,10 @@ def _write_folder(out: Path, algo: Any, cfg: TrainConfig, settings: RLlibSetting
         algo.get_module(module).save_to_path(str((out / MODULES_DIR / module).resolve()))
     with atomic_path(out / SCALE_FILE) as tmp:
         np.savez(tmp, mean=mean, std=std, clip_obs=np.float64(CLIP_OBS))
-    atomic_write_text(out / SCENARIO_FILE, json.dumps(scenario_to_dict(scenario), indent=1))
     rllib = (f'\n[rllib]\npolicies = "{settings.policies}"\n'
              f"env_runners = {settings.env_runners}\n")
-    atomic_write_text(out / CONFIG_FILE, config_to_toml(cfg) + rllib)
-    ray_version = _version("ray")
-    full = {"algo": ALGO, "versions": {**versions(), "ray": ray_version}, **meta}
-    atomic_write_text(out / "meta.json", json.dumps(full, indent=1, default=str))
+    write_common_files(out, scenario, config_to_toml(cfg) + rllib, ALGO,
+                       {**versions(), "ray": _version("ray")}, meta, default=str)
 
 
 def _version(dist: str) -> str:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from f1_marl.errors import InvalidParameterError
 from f1_marl.games.response import THOROUGH_STARTS
 from f1_marl.games.start_kinds import parse_start
-from f1_marl.ocp.solver import SolverOptions
+from f1_marl.ocp.solver import SolverOptions, game_solver_options
 from f1_marl.validation import finite_number, flag, names, positive_number, whole_number
 
 
@@ -42,13 +42,8 @@ class GameOptions:
     # Mesh continuation (f1_marl.games.continuation): the game first solved on a mesh of
     # this many nodes, its equilibrium the start of the solve on the scenario's mesh
     coarse_mesh_n: int | None = None
-    # The outer NLP is a relaxed MPCC: its overall error stalls near 1e-9, so it stops at
-    # 1e-8 (the constraint violation, which the replay needs small, stays at 1e-10).
-    game_solver: SolverOptions = field(
-        default_factory=lambda: SolverOptions(
-            warm_start=True, mu_init=1e-6, max_iter=1000, tol=1e-8, acceptable_tol=1e-6
-        )
-    )
+    # the outer NLP's IPOPT settings (a relaxed MPCC: f1_marl.ocp.solver.game_solver_options)
+    game_solver: SolverOptions = field(default_factory=game_solver_options)
     car_solver: SolverOptions = field(default_factory=SolverOptions)
 
     def __post_init__(self) -> None:

@@ -12,7 +12,14 @@ import numpy as np
 
 from f1_marl.ocp.guess import quasi_steady_guess
 from f1_marl.ocp.solution import CarSolution
-from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
+from f1_marl.ocp.solver import (
+    WARM_MU_INIT,
+    CompiledNlp,
+    NlpResult,
+    SolverOptions,
+    compile_nlp,
+    run_nlp,
+)
 from f1_marl.ocp.transcription import (
     VEHICLE_PARAM_FIELDS,
     AgentProblem,
@@ -273,7 +280,7 @@ def make_car_solution(
     )
 
 
-def warm_options(options: SolverOptions, mu_init: float = 1e-6) -> SolverOptions:
+def warm_options(options: SolverOptions, mu_init: float = WARM_MU_INIT) -> SolverOptions:
     """``options`` with IPOPT's primal-dual warm start on and a small initial barrier
     parameter (a start with good multipliers is already nearly complementary)."""
     from dataclasses import replace

@@ -22,12 +22,21 @@ __all__ = [
     "CompiledNlp",
     "NlpResult",
     "SolverError",  # defined in f1_marl.errors, re-exported here
+    "LINEAR_SOLVER",
+    "WARM_MU_INIT",
     "SolverOptions",
     "check_ipopt_options",
     "compile_nlp",
+    "game_solver_options",
     "raise_if_failed",
     "run_nlp",
 ]
+
+#: IPOPT's linear solver by default (CasADi's bundled IPOPT has it; ``--linear-solver``).
+LINEAR_SOLVER = "mumps"
+#: Initial barrier parameter of a warm-started solve (a start with good multipliers is
+#: already nearly complementary): the best responses' and the game NLP's.
+WARM_MU_INIT = 1e-6
 
 #: IPOPT return statuses that count as converged.
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -37,7 +46,7 @@ CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 class SolverOptions:
     """Settings of one IPOPT solve (fields documented; defaults tuned for this model)."""
 
-    linear_solver: str = "mumps"  # any linear solver IPOPT was built with (ma27, spral...)
+    linear_solver: str = LINEAR_SOLVER  # any linear solver IPOPT was built with (ma27, spral...)
     # Tight by default: the replay of a solution's controls is open loop, and braking at
     # a given power is unstable in s (a car slightly too fast brakes slightly less), so a
     # 1e-8 defect grows to ~10 ms over a Catalunya lap; 1e-10 replays to 1e-6 s, for a
@@ -103,6 +112,19 @@ class SolverOptions:
 
 
 _ACCEPTED_OPTIONS: set[str] = set()  # option sets IPOPT took already (checked once each)
+
+
+def game_solver_options(**changes: Any) -> SolverOptions:
+    """The IPOPT settings of a game's outer NLP (``GameOptions.game_solver``), with
+    ``changes``: warm started (``mu_init`` :data:`WARM_MU_INIT`), at most 1000
+    iterations, ``tol`` 1e-8 and ``acceptable_tol`` 1e-6. The outer NLP is a relaxed
+    MPCC: its overall error stalls near 1e-9, so it stops at 1e-8 (the constraint
+    violation, which the replay needs small, stays at the default 1e-10)."""
+    settings: dict[str, Any] = {
+        "warm_start": True, "mu_init": WARM_MU_INIT, "max_iter": 1000, "tol": 1e-8,
+        "acceptable_tol": 1e-6,
+    }
+    return SolverOptions(**{**settings, **changes})
 
 
 def _ipopt_refusal(options: dict[str, Any]) -> str | None:

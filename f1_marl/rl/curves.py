@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from f1_marl.colors import car_colors
-from f1_marl.fileio import atomic_path
+from f1_marl.fileio import save_figure
 from f1_marl.physics import STATE_NAMES
 
 
@@ -50,9 +50,7 @@ def plot_learning_curve(
         ax.grid(alpha=0.3)
     fig.suptitle(f"deterministic evaluation: {Path(csv_path).parent.name}")
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=90)
+    path = save_figure(fig, path, dpi=90)
     plt.close(fig)
     return path
 
@@ -115,9 +113,6 @@ def plot_against_solution(
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)
     return segments

@@ -71,11 +71,31 @@ def save_folder(
             clip_obs=np.float64(vecnorm.clip_obs),
             epsilon=np.float64(vecnorm.epsilon),
         )
-    atomic_write_text(folder / SCENARIO_FILE, json.dumps(scenario_to_dict(scenario), indent=1))
-    atomic_write_text(folder / CONFIG_FILE, config_to_toml(cfg))
-    full = {"algo": cfg.algo, "versions": versions(), **meta}
-    atomic_write_text(folder / META_FILE, json.dumps(full, indent=1, default=_plain))
+    write_common_files(folder, scenario, config_to_toml(cfg), cfg.algo, versions(), meta)
     return folder
+
+
+def write_common_files(
+    folder: Path,
+    scenario: Scenario,
+    config_text: str,
+    algo: str,
+    versions_: dict[str, str],
+    meta: dict[str, Any],
+    *,
+    default: Any = None,
+) -> None:
+    """The files every model folder has (an SB3 one here, an RLlib one in
+    :mod:`f1_marl.distributed.rllib_train`), each atomically and ``meta.json`` last
+    (its commit): ``scenario.json``, ``config.toml`` (``config_text``) and
+    ``meta.json`` (``algo``, ``versions_``, then ``meta``; ``default`` turns other
+    values into JSON, numpy ones by default)."""
+    atomic_write_text(folder / SCENARIO_FILE, json.dumps(scenario_to_dict(scenario), indent=1))
+    atomic_write_text(folder / CONFIG_FILE, config_text)
+    full = {"algo": algo, "versions": versions_, **meta}
+    atomic_write_text(
+        folder / META_FILE, json.dumps(full, indent=1, default=default or _plain)
+    )
 
 
 def read_json(path: str | Path) -> Any:

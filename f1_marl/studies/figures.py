@@ -8,7 +8,7 @@
 * :func:`plot_overtakes` - case study 3: the track map with each case's last overtake
   labelled by B's energy target, and the overtake location against the energy.
 
-Every figure is saved atomically (:func:`f1_marl.fileio.atomic_path`).
+Every figure is saved atomically (:func:`f1_marl.fileio.save_figure`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from f1_marl.colors import car_colors
-from f1_marl.fileio import atomic_path
+from f1_marl.fileio import save_figure
 from f1_marl.studies.situations import Situation
 from f1_marl.studies.wake import wake_split
 
@@ -29,10 +29,7 @@ WINDOW_M = 160.0  # m of track shown either side of a situation's point
 
 def _save(fig, path: str | Path | None):
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=130, bbox_inches="tight")
+        save_figure(fig, path, dpi=130, bbox_inches="tight")
     return fig
 
 
