@@ -16,13 +16,10 @@ def readonly(a: object, dtype: DTypeLike | None = None) -> np.ndarray:
     return out
 
 
-
-def _libm(function: object, nargs: int) -> np.ufunc:
-    return np.frompyfunc(function, nargs, 1)
-
-
-_ATAN2 = _libm(math.atan2, 2)
-_POW = _libm(math.pow, 2)
+# math's functions are the C library's: the same on every CPU that numpy would dispatch
+# to different kernels
+_ATAN2 = np.frompyfunc(math.atan2, 2, 1)
+_POW = np.frompyfunc(math.pow, 2, 1)
 
 
 def libm_arctan2(y: object, x: object) -> np.ndarray:
