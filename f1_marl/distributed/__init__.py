@@ -10,4 +10,9 @@
 
 Ray is imported inside these modules' functions only: importing this package, or any
 other part of :mod:`f1_marl`, never imports Ray.
+
+Importing the package registers the model loader of the policy kind ``rllib``
+(:mod:`f1_marl.distributed.rllib_policy`, Ray still not imported).
 """
+
+from f1_marl.distributed import rllib_policy as rllib_policy  # registers the rllib loader

@@ -6,37 +6,40 @@ The model folder ``PATH`` (written by :mod:`f1_marl.distributed.rllib_train`) ho
 ``modules/<module_id>/`` (each RL module, saved by RLlib), ``scenario.json`` and
 ``config.toml`` (as SB3 model folders), and ``checkpoint/`` (the whole algorithm, for
 ``--resume``). Loading needs Ray and torch (imported here, lazily).
+
+Importing this module registers the loader of the policy kind ``rllib``
+(:func:`~f1_marl.drivers.model_folders.register_model_loader`); the folder's
+meta.json is read by the drivers layer's :func:`read_rllib_meta` (re-exported here).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from f1_marl.distributed.cluster import import_ray
-from f1_marl.rl.saved import ModelFolderError
+from f1_marl.drivers.model_folders import (
+    META_FILE,
+    ModelFolderError,
+    read_rllib_meta,
+    register_model_loader,
+)
+from f1_marl.drivers.model_folders import RLLIB_ALGO as ALGO
 
-META_FILE = "meta.json"
 SCALE_FILE = "observation_scale.npz"
 MODULES_DIR = "modules"
-ALGO = "rllib-ppo"
 
-
-def read_rllib_meta(folder: str | Path) -> dict[str, Any]:
-    """The folder's meta.json, checked to be an RLlib model folder."""
-    path = Path(folder) / META_FILE
-    if not path.is_file():
-        raise ModelFolderError(f"{folder}: not an RLlib model folder (no {META_FILE})")
-    meta = json.loads(path.read_text())
-    if meta.get("algo") != ALGO:
-        raise ModelFolderError(
-            f"{folder}: the model was trained with {meta.get('algo')!r}, not {ALGO!r} "
-            "(use ppo:PATH / sac:PATH for SB3 models)"
-        )
-    return meta
+__all__ = [
+    "ALGO",
+    "META_FILE",
+    "MODULES_DIR",
+    "SCALE_FILE",
+    "ModelFolderError",
+    "RLlibPolicy",
+    "read_rllib_meta",
+]
 
 
 class RLlibPolicy:
@@ -94,3 +97,6 @@ class RLlibPolicy:
     def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """The action of one car (4,) float32."""
         return self.predict_batch(np.asarray(observation)[None, :])[0].astype(np.float32)
+
+
+register_model_loader("rllib", RLlibPolicy, module=__name__, replace=True)

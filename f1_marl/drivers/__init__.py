@@ -5,6 +5,8 @@
   them);
 * :mod:`~f1_marl.drivers.specs` - drivers by name (``nash``, ``stackelberg:A``,
   ``ppo:PATH``, ...);
+* :mod:`~f1_marl.drivers.model_folders` - model folders' plain readers and the registry
+  of the loaders that the learning packages register (``ppo``, ``sac``, ``rllib``);
 * :mod:`~f1_marl.drivers.policy_eval` - races of drivers with their metrics and the
   equilibrium reference;
 * :mod:`~f1_marl.drivers.evaluation` - races of given policy objects;

@@ -15,6 +15,11 @@ spec                      driver
 ``rllib:PATH``            an RLlib policy folder (:mod:`f1_marl.distributed.rllib_policy`)
 ========================  ==========================================================
 
+The learned kinds read their folder here (:mod:`f1_marl.drivers.model_folders`) and
+load the model with the loader that the module named in the table registers when it is
+imported (the command line and the training modules import it; without it the error
+says what to import): this layer imports nothing above it.
+
 Each kind is one entry of :data:`POLICY_KINDS` (name, factory, argument rule, usage,
 docs line); parsing and resolution look it up there, and
 :func:`register_policy_kind` adds one (the table above lists the built-in entries).
@@ -32,6 +37,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +45,13 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl.drivers.model_folders import (
+    missing_loader_hint,
+    model_loader,
+    read_meta,
+    read_rllib_meta,
+    read_scenario,
+)
 from f1_marl.drivers.policies import (
     CenterlinePolicy,
     Policy,
@@ -200,24 +213,27 @@ def _model_folder(spec: str, arg: str) -> Path:
     return folder
 
 
-def _learned_factory(algo: str) -> Callable[..., Driver]:
-    def make(arg: str, car: str, scenario: Scenario, *, spec: str, **ctx: Any) -> Driver:
-        from f1_marl.rl.saved import LearnedPolicy  # torch only for learned drivers
+def _model_factory(kind: str, read: Callable[[Path], Any], fits: bool) -> Callable[..., Driver]:
+    """A learned driver: the folder checked and read by the plain reader ``read`` (a
+    ModelFolderError before any loader), the policy made by the kind's registered
+    model loader (:mod:`f1_marl.drivers.model_folders`), and with ``fits`` the model's
+    training scenario checked against the driven one (:func:`check_model_fits`)."""
 
+    def make(arg: str, car: str, scenario: Scenario, *, spec: str, **ctx: Any) -> Driver:
         folder = _model_folder(spec, arg)
-        policy = LearnedPolicy(folder, algo)
-        check_model_fits(spec, folder, scenario)
+        read(folder)
+        loader = model_loader(kind)
+        if loader is None:
+            raise PolicySpecError(
+                f"policy spec {spec!r}: no model loader for {kind} folders is registered; "
+                f"{missing_loader_hint(kind)}"
+            )
+        policy = loader.load(folder, car)
+        if fits:
+            check_model_fits(spec, folder, scenario)
         return Driver(spec, car, policy)
 
     return make
-
-
-def _rllib(arg: str, car: str, scenario: Scenario, *, spec: str, **ctx: Any) -> Driver:
-    folder = _model_folder(spec, arg)
-    # Ray only for RLlib policies
-    from f1_marl.distributed.rllib_policy import RLlibPolicy
-
-    return Driver(spec, car, RLlibPolicy(folder, car))
 
 
 for _name, _usage, _doc in (
@@ -259,7 +275,7 @@ for _name, _doc in (
 ):
     register_policy_kind(
         _name,
-        _learned_factory(_name),
+        _model_factory(_name, read_meta, fits=True),
         _doc,
         argument="required",
         needs="a model folder",
@@ -267,7 +283,7 @@ for _name, _doc in (
     )
 register_policy_kind(
     "rllib",
-    _rllib,
+    _model_factory("rllib", read_rllib_meta, fits=False),
     "an RLlib policy folder (f1_marl.distributed.rllib_policy)",
     argument="required",
     needs="a model folder",
@@ -279,11 +295,6 @@ def check_model_fits(spec: str, folder: Path, scenario: Scenario) -> None:
     """A model folder's training scenario against the one it is to drive in: another
     number of cars (another observation size) is a PolicySpecError; another track a
     warning naming both (the model drives, but was never trained there)."""
-    import warnings
-
-    # the model folder reader (rl, above: learned drivers)
-    from f1_marl.rl.saved import read_scenario
-
     trained = read_scenario(folder)
     if len(trained.cars) != len(scenario.cars):
         raise PolicySpecError(

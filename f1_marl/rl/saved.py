@@ -5,34 +5,62 @@ statistics, read without pickle), ``vecnormalize.pkl`` (the whole VecNormalize, 
 resuming), ``scenario.json`` (the scenario it was trained on), ``config.toml`` (the
 training config) and ``meta.json`` (package and library versions, steps, wall time,
 last evaluation).
+
+The plain readers of a folder (:func:`read_meta`, :func:`read_scenario`,
+:func:`read_json`, :class:`ModelFolderError`) are those of the drivers layer
+(:mod:`f1_marl.drivers.model_folders`), re-exported here. Importing this module
+registers the loaders of the policy kinds ``ppo`` and ``sac``
+(:func:`~f1_marl.drivers.model_folders.register_model_loader`): a spec
+``ppo:PATH`` then builds a :class:`LearnedPolicy`.
 """
 
 from __future__ import annotations
 
 import json
+from functools import partial
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from f1_marl import fileio
-from f1_marl.errors import F1MarlError
+from f1_marl.drivers.model_folders import (
+    CONFIG_FILE,
+    META_FILE,
+    SCENARIO_FILE,
+    ModelFolderError,
+    read_json,
+    read_meta,
+    read_scenario,
+    register_model_loader,
+)
+from f1_marl.drivers.model_folders import need as _need
 from f1_marl.fileio import atomic_path, atomic_write_text
 from f1_marl.rl.config import TrainConfig, config_to_toml, load_config
-from f1_marl.scenario import Scenario, scenario_from_dict, scenario_to_dict
+from f1_marl.scenario import Scenario, scenario_to_dict
 
 MODEL_FILE = "model.zip"
 NORM_FILE = "normalization.npz"
 VECNORM_FILE = "vecnormalize.pkl"
-SCENARIO_FILE = "scenario.json"
-CONFIG_FILE = "config.toml"
-META_FILE = "meta.json"
 
-
-class ModelFolderError(F1MarlError, ValueError):
-    """A saved model folder is missing a file or was made by another algorithm; the
-    message names the folder and the file."""
+__all__ = [
+    "CONFIG_FILE",
+    "META_FILE",
+    "MODEL_FILE",
+    "NORM_FILE",
+    "SCENARIO_FILE",
+    "VECNORM_FILE",
+    "LearnedPolicy",
+    "ModelFolderError",
+    "load_model",
+    "read_config",
+    "read_json",
+    "read_meta",
+    "read_scenario",
+    "save_folder",
+    "versions",
+    "write_common_files",
+]
 
 
 def versions() -> dict[str, str]:
@@ -96,32 +124,6 @@ def write_common_files(
     atomic_write_text(
         folder / META_FILE, json.dumps(full, indent=1, default=default or _plain)
     )
-
-
-def read_json(path: str | Path) -> Any:
-    """The JSON content of ``path`` (a model folder's meta.json or scenario.json, a
-    checkpoint's state.json); a torn or unreadable file is a ModelFolderError naming
-    it."""
-    return fileio.read_json(path, ModelFolderError)
-
-
-def read_meta(folder: str | Path) -> dict[str, Any]:
-    """The folder's meta.json (ModelFolderError naming it when it is not a JSON object)."""
-    path = _need(Path(folder), META_FILE)
-    meta = read_json(path)
-    if not isinstance(meta, dict):
-        raise ModelFolderError(f"{path}: not a JSON object (a model folder's meta.json)")
-    return meta
-
-
-def read_scenario(folder: str | Path) -> Scenario:
-    """The scenario the model was trained on."""
-    path = _need(Path(folder), SCENARIO_FILE)
-    data = read_json(path)
-    try:
-        return scenario_from_dict(data)
-    except (KeyError, TypeError, AttributeError) as exc:
-        raise ModelFolderError(f"{path}: not a scenario file (missing or bad {exc})") from None
 
 
 def read_config(folder: str | Path) -> TrainConfig:
@@ -239,16 +241,18 @@ def _check_model_zip(path: Path) -> None:
                                f"{', '.join(missing)} in it)")
 
 
-def _need(folder: Path, name: str) -> Path:
-    path = folder / name
-    if not path.is_file():
-        raise ModelFolderError(f"{folder}: not a saved model folder (no {name})")
-    return path
-
-
 def _plain(value: Any) -> Any:
     if hasattr(value, "item"):
         return value.item()
     if isinstance(value, tuple | set):
         return list(value)
     raise TypeError(f"not JSON serializable: {type(value).__name__}")
+
+
+def _load_learned(algo: str, folder: Path, car: str) -> LearnedPolicy:
+    """The loader of the policy kind ``algo`` (``ppo:PATH``, ``sac:PATH``)."""
+    return LearnedPolicy(folder, algo)
+
+
+for _algo in ("ppo", "sac"):
+    register_model_loader(_algo, partial(_load_learned, _algo), module=__name__, replace=True)
