@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from f1_marl.physics import envelope_usage, propulsive_power
+from f1_marl.physics import envelope_cap, envelope_usage, propulsive_power
 
 if TYPE_CHECKING:
     from f1_marl.ocp.solution import CarSolution
@@ -39,15 +39,16 @@ TOUCH_M = 0.05
 
 def ellipse_usage(car: CarSolution) -> tuple[np.ndarray, np.ndarray]:
     """Use of the two friction ellipses on each interval, relative to the wake-reduced
-    capacity ``(1 - C_z_int)^2`` [-]: ``(acceleration, deceleration)``, feasible where
+    capacity (:func:`~f1_marl.physics.envelope_cap`) [-]: ``(acceleration, deceleration)``, feasible where
     both are <= 1. The longitudinal force is split as the solver split it: ``F_acc``
     and ``F_dec = P_prop / v - F_acc``."""
     p = car.params
     v = car.state("v")[:-1]
     P_f, P_k, P_brk = car.control("P_f"), car.control("P_k"), car.control("P_brk")
     F_dec = propulsive_power(P_f, P_k, P_brk, p) / v - car.F_acc
-    use_acc, use_dec = envelope_usage(v, car.control("a_lat"), car.F_acc, F_dec, p)
-    cap = (1.0 - car.c_z_int) ** 2
+    a_lat = car.control("a_lat")
+    use_acc, use_dec = envelope_usage(v, a_lat, car.F_acc, F_dec, p, car.c_z_int)
+    cap = envelope_cap(car.c_z_int, p)
     return use_acc / cap, use_dec / cap
 
 

@@ -98,6 +98,32 @@ class VehicleParams:
     aero_zone_curvature_max: float = _new(2.0e-3)  # 1/m, |curvature| of a straight
     aero_zone_length_min: float = _new(250.0)  # m, shortest straight with a zone
     aero_zone_end_trim: float = _new(150.0)  # m, corner mode this far before its end
+    # The interaction model (docs/spec.md, "Two or more cars"), keyword-only with the
+    # paper's model as default: the wake set (its curves as the WAKE_CURVE_FIELDS below,
+    # read from f1_marl/presets/wake/<set>.toml by a preset's [wake] table), how the
+    # wake's downforce loss reduces the grip, the collision ellipse's distance floor.
+    wake_set: str = _new("paper")  # name of the wake set ("custom": curves given)
+    wake_gap: str = _new("time")  # longitudinal argument: "time" t_gap [s], "distance" [m]
+    wake_drag_long_t0: float = _new(-0.0685785)  # s or m, gate start
+    wake_drag_long_t1: float = _new(0.216463)  # s or m, gate end
+    wake_drag_long_A: float = _new(0.522103)  # -
+    wake_drag_long_b: float = _new(1.39792)  # 1/s or 1/m
+    wake_drag_long_c: float = _new(0.0448705)  # 1/s^2 or 1/m^2
+    wake_down_long_t0: float = _new(-0.0784744)
+    wake_down_long_t1: float = _new(0.216190)
+    wake_down_long_A: float = _new(0.718417)
+    wake_down_long_b: float = _new(0.927388)
+    wake_down_long_c: float = _new(0.207414)
+    wake_drag_lat_w: float = _new(0.0929947)  # -, weight of the first Gaussian
+    wake_drag_lat_s1: float = _new(0.322577)  # car widths
+    wake_drag_lat_s2: float = _new(1.23670)  # car widths
+    wake_down_lat_w: float = _new(0.435376)
+    wake_down_lat_s1: float = _new(0.239189)
+    wake_down_lat_s2: float = _new(0.431113)
+    #: "envelope": the wake scales both friction ellipses as a whole (the paper);
+    #: "downforce": it scales only their v^2 terms, the downforce's share of the grip
+    grip_loss: str = _new("envelope")
+    collision_length_min: float = _new(0.0)  # m, floor of the ellipse's length (0: off)
     # numerical guards
     v_min: float  # m/s
     phi_max: float  # rad
@@ -107,8 +133,12 @@ class VehicleParams:
         _validate(self, source="VehicleParams")
 
     def replace(self, **overrides: Any) -> VehicleParams:
-        """Copy with some fields changed (validated like a preset)."""
-        return vehicle_from_dict({**self.as_dict(), **overrides}, source="override")
+        """Copy with some fields changed (validated like a preset). ``wake_set="name"``
+        takes that set's curves; a changed curve coefficient makes the set "custom"."""
+        return vehicle_from_dict(
+            {**self.as_dict(), **expand_wake_overrides(overrides, "override")},
+            source="override",
+        )
 
     def as_dict(self) -> dict[str, Any]:
         """All fields as a plain dict (JSON/TOML friendly)."""
@@ -117,10 +147,31 @@ class VehicleParams:
 
 _FIELDS = {f.name: f for f in fields(VehicleParams)}
 #: Fields a preset or a stored solution may omit, with the value that switches their
-#: feature off (the 2014-2025 model, bit for bit): ``docs/model.md``.
-NEW_FIELD_DEFAULTS: dict[str, float] = {
+#: feature off (the 2014-2025 model with the paper's interaction, bit for bit):
+#: ``docs/model.md``.
+NEW_FIELD_DEFAULTS: dict[str, float | str] = {
     f.name: f.default for f in fields(VehicleParams) if f.kw_only
 }
+#: Text fields and the values each may take (``name`` takes any string).
+CHOICE_FIELDS: dict[str, tuple[str, ...] | None] = {
+    "wake_set": None,
+    "wake_gap": ("time", "distance"),
+    "grip_loss": ("envelope", "downforce"),
+}
+#: The wake curves' coefficients: ``wake_<curve>_<coefficient>`` for the longitudinal
+#: curves (t0, t1, A, b, c) and the lateral ones (w, s1, s2), docs/spec.md.
+WAKE_LONG_COEFFS = ("t0", "t1", "A", "b", "c")
+WAKE_LAT_COEFFS = ("w", "s1", "s2")
+WAKE_CURVES = {
+    "drag_long": WAKE_LONG_COEFFS,
+    "down_long": WAKE_LONG_COEFFS,
+    "drag_lat": WAKE_LAT_COEFFS,
+    "down_lat": WAKE_LAT_COEFFS,
+}
+WAKE_CURVE_FIELDS = tuple(
+    f"wake_{curve}_{k}" for curve, coeffs in WAKE_CURVES.items() for k in coeffs
+)
+WAKE_SET_DIR = PRESET_DIR / "wake"
 
 # Sign rules: ">0", ">=0", "<0" or None (any finite value).
 _SIGN: dict[str, str | None] = {
@@ -175,6 +226,8 @@ _SIGN: dict[str, str | None] = {
     "aero_zone_curvature_max": ">=0",
     "aero_zone_length_min": ">=0",
     "aero_zone_end_trim": ">=0",
+    **{name: None for name in WAKE_CURVE_FIELDS},
+    "collision_length_min": ">=0",
 }
 _SIGN_TEXT = {">0": "> 0", ">=0": ">= 0", "<0": "< 0", "<=0": "<= 0"}
 
@@ -193,6 +246,9 @@ def _validate(p: VehicleParams, source: str) -> None:
     for name in _FIELDS:
         if name == "name":
             continue
+        if name in CHOICE_FIELDS:
+            _check_choice(name, getattr(p, name), source)
+            continue
         value = getattr(p, name)
         if not math.isfinite(value):
             raise InvalidParameterError(f"{source}: field '{name}' must be finite, got {value!r}")
@@ -209,6 +265,55 @@ def _validate(p: VehicleParams, source: str) -> None:
     if p.eta_e > 1:
         raise InvalidParameterError(f"{source}: field 'eta_e' must be <= 1, got {p.eta_e}")
     _validate_battery_target(p, source)
+    _validate_wake(p, source)
+
+
+def _check_choice(name: str, value: Any, source: str) -> None:
+    choices = CHOICE_FIELDS[name]
+    if not isinstance(value, str) or not value:
+        raise InvalidParameterError(
+            f"{source}: field '{name}' must be a non-empty string, got {value!r}"
+        )
+    if choices is not None and value not in choices:
+        raise InvalidParameterError(
+            f"{source}: field '{name}' must be one of {list(choices)}, got {value!r}"
+        )
+
+
+def _validate_wake(p: VehicleParams, source: str) -> None:
+    """Refuse wake curves that are not a wake: a gate that does not open (t0 >= t1), a
+    longitudinal curve that does not fade far behind, or any factor outside [0, 1)."""
+    unit = "s" if p.wake_gap == "time" else "m"
+    for curve in ("drag_long", "down_long"):
+        t0, t1, A, b, c = (getattr(p, f"wake_{curve}_{k}") for k in WAKE_LONG_COEFFS)
+        where = f"{source}: wake curve '{curve}' (fields wake_{curve}_*)"
+        if not t0 < t1:
+            raise InvalidParameterError(
+                f"{where}: the gate must open behind where it starts, t0 < t1; got "
+                f"t0 = {t0:g} {unit}, t1 = {t1:g} {unit}"
+            )
+        if A < 0 or c < 0 or (c == 0 and b <= 0):
+            raise InvalidParameterError(
+                f"{where}: needs A >= 0 and a curve that fades far behind (c > 0, or "
+                f"c = 0 and b > 0); got A = {A:g}, b = {b:g}, c = {c:g}"
+            )
+        # The gate is at most 1, so the curve stays below A exp(-b g - c g^2) on g >= t0,
+        # whose largest value is at max(t0, -b / 2c): a sufficient bound, exact beyond t1.
+        g_peak = max(t0, -b / (2.0 * c)) if c > 0 else t0
+        bound = A * math.exp(-b * g_peak - c * g_peak * g_peak)
+        if not bound < 1.0:
+            raise InvalidParameterError(
+                f"{where}: the factor must stay below 1 (a wake removes part of the drag or "
+                f"downforce, never all of it): A exp(-b g - c g^2) reaches {bound:.4g} at "
+                f"g = {g_peak:g} {unit}"
+            )
+    for curve in ("drag_lat", "down_lat"):
+        w, s1, s2 = (getattr(p, f"wake_{curve}_{k}") for k in WAKE_LAT_COEFFS)
+        if not (0.0 <= w <= 1.0 and s1 > 0 and s2 > 0):
+            raise InvalidParameterError(
+                f"{source}: wake curve '{curve}' (fields wake_{curve}_*): needs 0 <= w <= 1 "
+                f"and widths s1, s2 > 0; got w = {w:g}, s1 = {s1:g}, s2 = {s2:g}"
+            )
 
 
 def _validate_battery_target(p: VehicleParams, source: str) -> None:
@@ -251,9 +356,11 @@ def vehicle_from_dict(values: Mapping[str, Any], source: str) -> VehicleParams:
         raise InvalidParameterError(f"{source}: missing vehicle parameter(s) {', '.join(missing)}")
     clean: dict[str, Any] = {}
     for name, value in values.items():
-        if name == "name":
+        if name == "name" or name in CHOICE_FIELDS:
             if not isinstance(value, str):
-                raise InvalidParameterError(f"{source}: field 'name' must be a string")
+                raise InvalidParameterError(
+                    f"{source}: field '{name}' must be a string, got {value!r}"
+                )
             clean[name] = value
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -264,6 +371,89 @@ def vehicle_from_dict(values: Mapping[str, Any], source: str) -> VehicleParams:
         object.__setattr__(obj, name, value)
     _validate(obj, source)
     return obj
+
+
+def wake_set_names() -> list[str]:
+    """Names of the wake sets shipped with the package (``presets/wake/*.toml``)."""
+    return sorted(path.stem for path in WAKE_SET_DIR.glob("*.toml"))
+
+
+def wake_set_fields(name: str, source: str = "wake set") -> dict[str, Any]:
+    """The vehicle fields (wake_set, wake_gap, wake_<curve>_<coefficient>) of the wake set
+    ``name`` shipped with the package (InvalidParameterError listing the sets if absent)."""
+    path = WAKE_SET_DIR / f"{name}.toml"
+    if not isinstance(name, str) or not name or "/" in name or not path.is_file():
+        raise InvalidParameterError(
+            f"{source}: unknown wake set {name!r}; known sets: {wake_set_names()}"
+        )
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:  # pragma: no cover - shipped files are valid
+        raise InvalidParameterError(f"{path}: not valid TOML: {exc}") from None
+    if set(data) != {"wake"} or not isinstance(data["wake"], dict):
+        raise InvalidParameterError(f"{path}: needs exactly one [wake] table")
+    return wake_table_fields({**data["wake"], "name": name}, source=str(path))
+
+
+def wake_table_fields(table: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """Vehicle fields from a ``[wake]`` table: ``set = "name"`` (a shipped set) and/or
+    ``gap`` and the curves ``drag_long``, ``down_long`` (t0, t1, A, b, c) and
+    ``drag_lat``, ``down_lat`` (w, s1, s2) as inline tables. Without ``set`` the table
+    must give ``gap`` and all four curves; curves given beside a set replace its curves
+    and make the set "custom" (``name`` labels a shipped set's own file)."""
+    if not isinstance(table, Mapping):
+        raise InvalidParameterError(f"{source}: [wake] must be a table, got {table!r}")
+    known = {"set", "gap", "name", *WAKE_CURVES}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise InvalidParameterError(
+            f"{source}: [wake]: unknown key(s) {unknown}; known: set, gap, "
+            f"{', '.join(WAKE_CURVES)}"
+        )
+    out: dict[str, Any] = {}
+    if "set" in table:
+        out = wake_set_fields(table["set"], source=f"{source}: [wake] set")
+    curves = [c for c in WAKE_CURVES if c in table]
+    if "set" not in table:
+        missing = [k for k in ("gap", *WAKE_CURVES) if k not in table]
+        if missing:
+            raise InvalidParameterError(
+                f"{source}: [wake] without 'set' must give gap and all four curves; "
+                f"missing {missing}"
+            )
+    if "gap" in table:
+        out["wake_gap"] = table["gap"]
+    for curve in curves:
+        coeffs = table[curve]
+        want = WAKE_CURVES[curve]
+        if not isinstance(coeffs, Mapping) or set(coeffs) != set(want):
+            raise InvalidParameterError(
+                f"{source}: [wake] {curve} must be a table of exactly {list(want)}, "
+                f"got {coeffs!r}"
+            )
+        for k in want:
+            out[f"wake_{curve}_{k}"] = coeffs[k]
+    if "name" in table:
+        out["wake_set"] = table["name"]
+    elif curves or "gap" in table:
+        out["wake_set"] = "custom"
+    return out
+
+
+def expand_wake_overrides(overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """Keyword overrides with ``wake_set="name"`` expanded into that set's curves
+    (explicit coefficients still win) and the set labelled "custom" where a curve
+    coefficient or the gap is changed."""
+    out = dict(overrides)
+    name = out.get("wake_set")
+    if name is not None and name != "custom":
+        out = {**wake_set_fields(name, source=f"{source}: field 'wake_set'"), **out}
+    touched = [k for k in overrides if k in WAKE_CURVE_FIELDS or k == "wake_gap"]
+    if touched and "wake_set" not in overrides:
+        out["wake_set"] = "custom"
+    elif touched and name not in (None, "custom"):
+        out["wake_set"] = "custom"
+    return out
 
 
 def preset_names() -> list[str]:
@@ -280,10 +470,20 @@ def read_vehicle_file(path: str | Path) -> VehicleParams:
         raise InvalidParameterError(f"{path}: not valid TOML: {exc}") from None
     if "vehicle" not in data or not isinstance(data["vehicle"], dict):
         raise InvalidParameterError(f"{path}: needs a [vehicle] table")
-    extra = sorted(set(data) - {"vehicle"})
+    extra = sorted(set(data) - {"vehicle", "wake"})
     if extra:
-        raise InvalidParameterError(f"{path}: unknown table(s) {extra}; only [vehicle] is read")
-    return vehicle_from_dict(data["vehicle"], source=str(path))
+        raise InvalidParameterError(
+            f"{path}: unknown table(s) {extra}; only [vehicle] and [wake] are read"
+        )
+    values = dict(data["vehicle"])
+    if "wake" in data:
+        clash = sorted(k for k in values if k in WAKE_CURVE_FIELDS or k in ("wake_set", "wake_gap"))
+        if clash:
+            raise InvalidParameterError(
+                f"{path}: the wake is given twice, in [wake] and as [vehicle] field(s) {clash}"
+            )
+        values.update(wake_table_fields(data["wake"], source=str(path)))
+    return vehicle_from_dict(values, source=str(path))
 
 
 def load_vehicle(preset: str | Path = DEFAULT_PRESET, **overrides: Any) -> VehicleParams:
@@ -300,4 +500,7 @@ def load_vehicle(preset: str | Path = DEFAULT_PRESET, **overrides: Any) -> Vehic
     base = read_vehicle_file(path)
     if not overrides:
         return base
-    return vehicle_from_dict({**base.as_dict(), **overrides}, source=f"{path.name} overrides")
+    source = f"{path.name} overrides"
+    return vehicle_from_dict(
+        {**base.as_dict(), **expand_wake_overrides(overrides, source)}, source=source
+    )

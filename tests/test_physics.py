@@ -10,10 +10,22 @@ from hypothesis import strategies as st
 
 from f1_marl import physics as ph
 from f1_marl.physics import CA, MATH, NP, Control, State
-from f1_marl.physics.aero import DOWN_LONG, DRAG_LONG
+from f1_marl.physics.aero import wake_curve
 from f1_marl.vehicle import load_vehicle
 
 P = load_vehicle()
+#: The paper's interaction model (its wake set's curves take the time gap [s]).
+PAPER = load_vehicle(wake_set="paper", grip_loss="envelope", collision_length_min=0.0)
+DRAG_LONG, DOWN_LONG = wake_curve(PAPER, "drag_long"), wake_curve(PAPER, "down_long")
+
+
+def _paper(curve):
+    """A wake curve of the paper's set as a function of its argument (and ops)."""
+    return lambda x, ops=NP: curve(x, PAPER, ops)
+
+
+D_DRAG_LONG, D_DOWN_LONG = _paper(ph.d_drag_long), _paper(ph.d_down_long)
+D_DRAG_LAT, D_DOWN_LAT = _paper(ph.d_drag_lat), _paper(ph.d_down_lat)
 
 # Every physics function: name -> (callable(ops, *args), argument ranges).
 _V = (5.0, 100.0)
@@ -36,20 +48,37 @@ _FUNCS = {
         lambda o, v, a, c, th: ph.external_power(v, a, c, th, P, o),
         [_V, (-60, 60), (0, 0.5), (-0.1, 0.1)],
     ),
-    "d_drag_long": (lambda o, t: ph.d_drag_long(t, o), [(-0.5, 4.0)]),
-    "d_down_long": (lambda o, t: ph.d_down_long(t, o), [(-0.5, 4.0)]),
-    "d_drag_lat": (lambda o, x: ph.d_drag_lat(x, o), [(-3.0, 3.0)]),
-    "d_down_lat": (lambda o, x: ph.d_down_lat(x, o), [(-3.0, 3.0)]),
+    "d_drag_long": (lambda o, t: ph.d_drag_long(t, PAPER, o), [(-0.5, 4.0)]),
+    "d_down_long": (lambda o, t: ph.d_down_long(t, PAPER, o), [(-0.5, 4.0)]),
+    "d_drag_lat": (lambda o, x: ph.d_drag_lat(x, PAPER, o), [(-3.0, 3.0)]),
+    "d_down_lat": (lambda o, x: ph.d_down_lat(x, PAPER, o), [(-3.0, 3.0)]),
     "wake_factors": (
-        lambda o, t, y: ph.wake_factors(t, y, P, o)[0] + 3 * ph.wake_factors(t, y, P, o)[1],
+        lambda o, t, y, v: ph.wake_factors(t, y, P, o, v=v)[0]
+        + 3 * ph.wake_factors(t, y, P, o, v=v)[1],
+        [(-0.5, 3.0), (-6.0, 6.0), _V],
+    ),
+    "wake_factors_paper": (
+        lambda o, t, y: ph.wake_factors(t, y, PAPER, o)[0]
+        + 3 * ph.wake_factors(t, y, PAPER, o)[1],
         [(-0.5, 3.0), (-6.0, 6.0)],
     ),
-    "collision_margin": (lambda o, t, y: ph.collision_margin(t, y, P), [(-1, 1), (-6, 6)]),
+    "collision_margin": (
+        lambda o, t, y, v: ph.collision_margin(t, y, P, o, v=v),
+        [(-1, 1), (-6, 6), _V],
+    ),
+    "collision_margin_paper": (
+        lambda o, t, y: ph.collision_margin(t, y, PAPER, o),
+        [(-1, 1), (-6, 6)],
+    ),
     "lat_force_max": (lambda o, v: ph.lat_force_max(v, P), [_V]),
     "acc_force_max": (lambda o, v: ph.acc_force_max(v, P), [_V]),
     "dec_force_max": (lambda o, v: ph.dec_force_max(v, P), [_V]),
     "envelope_margins": (
         lambda o, v, a, fa, fd, cz: sum(ph.envelope_margins(v, a, fa, fd, cz, P)),
+        [_V, (-60, 60), (0, 2e4), (-4e4, 0), (0, 0.6)],
+    ),
+    "envelope_margins_paper": (
+        lambda o, v, a, fa, fd, cz: sum(ph.envelope_margins(v, a, fa, fd, cz, PAPER)),
         [_V, (-60, 60), (0, 2e4), (-4e4, 0), (0, 0.6)],
     ),
     "centerline_speed": (
@@ -140,28 +169,28 @@ DOWN_LAT_ANCHORS = [1.00, 0.55, 0.15, 0.03, 0.00, 0.00, 0.00, 0.00]
 @pytest.mark.parametrize(
     "curve, xs, anchors",
     [
-        (ph.d_drag_long, LONG_ANCHORS_T, DRAG_LONG_ANCHORS),
-        (ph.d_down_long, LONG_ANCHORS_T, DOWN_LONG_ANCHORS),
-        (ph.d_drag_lat, LAT_ANCHORS_X, DRAG_LAT_ANCHORS),
-        (ph.d_down_lat, LAT_ANCHORS_X, DOWN_LAT_ANCHORS),
+        (D_DRAG_LONG, LONG_ANCHORS_T, DRAG_LONG_ANCHORS),
+        (D_DOWN_LONG, LONG_ANCHORS_T, DOWN_LONG_ANCHORS),
+        (D_DRAG_LAT, LAT_ANCHORS_X, DRAG_LAT_ANCHORS),
+        (D_DOWN_LAT, LAT_ANCHORS_X, DOWN_LAT_ANCHORS),
     ],
 )
 def test_wake_curves_hit_anchors(curve, xs, anchors):
     got = curve(np.array(xs))
     assert np.max(np.abs(got - np.array(anchors))) <= 0.02
-    if curve in (ph.d_drag_lat, ph.d_down_lat):  # symmetric
+    if curve in (D_DRAG_LAT, D_DOWN_LAT):  # symmetric
         np.testing.assert_allclose(curve(-np.array(xs)), got, rtol=0, atol=1e-15)
 
 
 def test_longitudinal_peak_and_gate():
     t = np.linspace(-1.0, 6.0, 70001)
-    for curve in (ph.d_drag_long, ph.d_down_long):
+    for curve in (D_DRAG_LONG, D_DOWN_LONG):
         d = curve(t)
         assert abs(t[np.argmax(d)] - 0.2) < 0.04  # peak near 0.2 s
         assert np.all(d >= 0)
         assert np.all(d[t <= -0.1] == 0.0)  # the car ahead feels nothing, exactly
         assert d[-1] < 1e-3  # fades out far behind
-    for curve in (ph.d_drag_lat, ph.d_down_lat):
+    for curve in (D_DRAG_LAT, D_DOWN_LAT):
         assert curve(5.0) < 1e-3
 
 
@@ -173,14 +202,14 @@ def _derivatives(curve):
     return ca.Function("d", [x], [f, d1, d2])
 
 
-@pytest.mark.parametrize("curve", [ph.d_drag_long, ph.d_down_long, ph.d_drag_lat, ph.d_down_lat])
+@pytest.mark.parametrize("curve", [D_DRAG_LONG, D_DOWN_LONG, D_DRAG_LAT, D_DOWN_LAT])
 def test_wake_curves_are_c2(curve):
     """Value, first and second derivative continuous, checked at the gate joints and on a
     fine grid (no jump larger than what the local slope explains)."""
     fd = _derivatives(curve)
     joints = []
     for c in (DRAG_LONG, DOWN_LONG):
-        if curve in (ph.d_drag_long, ph.d_down_long):
+        if curve in (D_DRAG_LONG, D_DOWN_LONG):
             joints += [c.t0, c.t1]
     for x0 in joints:  # one-sided values converge to each other as h -> 0
         gaps = []
@@ -199,23 +228,23 @@ def test_wake_curves_are_c2(curve):
 
 def test_numeric_derivatives_match_casadi():
     """Finite differences of the numpy curve agree with CasADi's AD derivative."""
-    fd = _derivatives(ph.d_drag_long)
+    fd = _derivatives(D_DRAG_LONG)
     for t in (-0.05, 0.0, 0.15, 0.3, 1.2):
         h = 1e-6
-        num = (ph.d_drag_long(t + h) - ph.d_drag_long(t - h)) / (2 * h)
+        num = (D_DRAG_LONG(t + h) - D_DRAG_LONG(t - h)) / (2 * h)
         assert num == pytest.approx(float(fd(t)[1]), rel=1e-6, abs=1e-8)
 
 
 def test_wake_only_behind_and_collision():
-    c_x, c_z = ph.wake_factors(-0.5, 0.0, P)
+    c_x, c_z = ph.wake_factors(-0.5, 0.0, PAPER)
     assert c_x == 0.0 and c_z == 0.0
-    c_x, c_z = ph.wake_factors(0.2, 0.0, P)
+    c_x, c_z = ph.wake_factors(0.2, 0.0, PAPER)
     assert 0.35 < c_x < 0.45 and 0.55 < c_z < 0.65
-    _, c_z_side = ph.wake_factors(0.2, 2.0, P)
+    _, c_z_side = ph.wake_factors(0.2, 2.0, PAPER)
     assert c_z_side < 0.01
-    assert ph.collision_margin(0.0, 0.0, P) == -1.0
-    assert ph.collision_margin(0.1, 0.0, P) == pytest.approx(0.0)
-    assert ph.collision_margin(0.0, 2.0, P) == pytest.approx(0.0)
+    assert ph.collision_margin(0.0, 0.0, PAPER) == -1.0
+    assert ph.collision_margin(0.1, 0.0, PAPER) == pytest.approx(0.0)
+    assert ph.collision_margin(0.0, 2.0, PAPER) == pytest.approx(0.0)
     assert ph.combine_reductions([0.2]) == pytest.approx(0.2)
     assert ph.combine_reductions([0.2, 0.5]) == pytest.approx(1 - 0.8 * 0.5)
 

@@ -169,7 +169,11 @@ class Renderer:
                         ]
                         for m in range(bs.size - 1)
                     ]
-                    strength = d_drag_long(0.5 * (ba[:-1] + ba[1:])) / 0.4
+                    # the gap a follower at each point would have: its age [s] or, for a
+                    # wake set in distance, the distance behind this car [m]
+                    p_i = self.model.cars[i]
+                    gap = ba if p_i.wake_gap == "time" else s_now - bs
+                    strength = d_drag_long(0.5 * (gap[:-1] + gap[1:]), p_i) / 0.4
                     rgba = np.zeros((len(quads), 4))
                     rgba[:, :3] = np.array([int(color[k : k + 2], 16) / 255 for k in (1, 3, 5)])
                     rgba[:, 3] = np.clip(0.6 * strength, 0.0, 0.6)

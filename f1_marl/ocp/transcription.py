@@ -202,13 +202,14 @@ def interval_function(params: VehicleParams) -> ca.Function:
 def pair_function(params: VehicleParams) -> ca.Function:
     """Wake felt from, and collision margin to, one other car at one node.
 
-    Inputs: t, y (this car), t_o, y_o (the other car). Outputs: C_x_int, C_z_int,
-    collision margin (>= 0 clear).
+    Inputs: t, y, v (this car), t_o, y_o (the other car). Outputs: C_x_int, C_z_int,
+    collision margin (>= 0 clear). This car's speed enters where the wake set takes the
+    distance gap or the collision ellipse has a distance floor.
     """
-    t, y, t_o, y_o = (ca.SX.sym(k) for k in ("t", "y", "t_o", "y_o"))
-    c_x, c_z = wake_factors(t - t_o, y - y_o, params, CA)
-    margin = collision_margin(t - t_o, y - y_o, params)
-    return ca.Function("pair", [t, y, t_o, y_o], [c_x, c_z, margin])
+    t, y, v, t_o, y_o = (ca.SX.sym(k) for k in ("t", "y", "v", "t_o", "y_o"))
+    c_x, c_z = wake_factors(t - t_o, y - y_o, params, CA, v=v)
+    margin = collision_margin(t - t_o, y - y_o, params, CA, v=v)
+    return ca.Function("pair", [t, y, v, t_o, y_o], [c_x, c_z, margin])
 
 
 def _free_nodes(key: str, n: int, start: str) -> np.ndarray:
@@ -295,14 +296,14 @@ def build_agent_problem(
     X = ca.vertcat(*rows)
     U = ca.vertcat(*u_rows)
 
-    t_nodes, y_nodes = X[_ROW["t"], :], X[_ROW["y"], :]
+    t_nodes, y_nodes, v_nodes = X[_ROW["t"], :], X[_ROW["y"], :], X[_ROW["v"], :]
     c_x = c_z = ca.DM.zeros(1, n)
     margins = []
     if others:
         pair = pair_function(pr).map(n)
         cx_all, cz_all = [], []
         for t_sl, y_sl in other_slices.values():
-            cx_j, cz_j, margin_j = pair(t_nodes, y_nodes, q[t_sl].T, q[y_sl].T)
+            cx_j, cz_j, margin_j = pair(t_nodes, y_nodes, v_nodes, q[t_sl].T, q[y_sl].T)
             cx_all.append(cx_j)
             cz_all.append(cz_j)
             margins.append(margin_j.T)

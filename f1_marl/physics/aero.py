@@ -1,16 +1,17 @@
 """External powers, wake reduction curves and the collision ellipse (docs/spec.md).
 
-The four wake curves are smooth closed forms fitted to the anchor tables of docs/spec.md by
-``scripts/fit_wake_curves.py`` (coefficients below; every anchor within 0.01):
+The four wake curves are smooth closed forms whose coefficients are vehicle fields
+(``wake_<curve>_<coefficient>``), read from a wake set (``f1_marl/presets/wake/``: the
+paper's 2017-2021 wake, the ground-effect cars' wake) by a preset's ``[wake]`` table:
 
-* longitudinal, of the time gap t [s] (positive: this car is behind)::
+* longitudinal, of the longitudinal gap g (positive: this car is behind)::
 
-      d(t) = S((t - t0) / (t1 - t0)) * A * exp(-b t - c t^2)
+      d(g) = S((g - t0) / (t1 - t0)) * A * exp(-b g - c g^2)
 
   with S the quintic smoothstep clamped to [0, 1] (S, S', S'' vanish at both ends, so d
-  is C2). d is exactly 0 for t <= t0 (about -0.07 s): the car ahead feels no wake. The
-  spec also asks d(0) = 0.05 (drag) and 0.08 (downforce), so the gate cannot close at
-  t = 0 itself; it closes 0.07-0.08 s ahead, inside the collision ellipse's time axis.
+  is C2) and g the time gap [s] (``wake_gap = "time"``, the paper) or the distance
+  t_gap * v [m] (``"distance"``, v this car's speed). d is exactly 0 for g <= t0: the
+  car ahead feels no wake.
 * lateral, of the normalized lateral gap x = y_gap / w_car, even in x::
 
       d(x) = w exp(-(x/s1)^2) + (1 - w) exp(-(x/s2)^2)
@@ -21,6 +22,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from f1_marl.physics.ops import NP
 from f1_marl.vehicle import VehicleParams
 
@@ -28,25 +31,26 @@ from f1_marl.vehicle import VehicleParams
 class LongitudinalCurve(NamedTuple):
     """Coefficients of a longitudinal wake curve (see module docstring)."""
 
-    t0: float  # s, gate start (curve exactly 0 below)
-    t1: float  # s, gate end
-    A: float  # -
-    b: float  # 1/s
-    c: float  # 1/s^2
+    t0: Any  # s or m, gate start (curve exactly 0 below)
+    t1: Any  # s or m, gate end
+    A: Any  # -
+    b: Any  # 1/s or 1/m
+    c: Any  # 1/s^2 or 1/m^2
 
 
 class LateralCurve(NamedTuple):
     """Coefficients of a lateral wake curve (see module docstring)."""
 
-    w: float  # -, weight of the first Gaussian
-    s1: float  # -, width of the first Gaussian (in car widths)
-    s2: float  # -, width of the second Gaussian (in car widths)
+    w: Any  # -, weight of the first Gaussian
+    s1: Any  # -, width of the first Gaussian (in car widths)
+    s2: Any  # -, width of the second Gaussian (in car widths)
 
 
-DRAG_LONG = LongitudinalCurve(t0=-0.0685785, t1=0.216463, A=0.522103, b=1.39792, c=0.0448705)
-DOWN_LONG = LongitudinalCurve(t0=-0.0784744, t1=0.216190, A=0.718417, b=0.927388, c=0.207414)
-DRAG_LAT = LateralCurve(w=0.0929947, s1=0.322577, s2=1.23670)
-DOWN_LAT = LateralCurve(w=0.435376, s1=0.239189, s2=0.431113)
+def wake_curve(p: Any, curve: str) -> LongitudinalCurve | LateralCurve:
+    """The coefficients of wake curve ``curve`` ("drag_long", "down_long", "drag_lat",
+    "down_lat") of the car with parameters ``p`` (floats, or arrays for a batch)."""
+    kind = LongitudinalCurve if curve.endswith("long") else LateralCurve
+    return kind(*(getattr(p, f"wake_{curve}_{k}") for k in kind._fields))
 
 
 def smoothstep5(u: Any, ops: Any = NP) -> Any:
@@ -55,10 +59,11 @@ def smoothstep5(u: Any, ops: Any = NP) -> Any:
     return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
 
 
-def longitudinal_reduction(t_gap: Any, curve: LongitudinalCurve, ops: Any = NP) -> Any:
-    """Longitudinal wake factor [-] of the time gap t_gap [s] (> 0: this car is behind)."""
-    gate = smoothstep5((t_gap - curve.t0) / (curve.t1 - curve.t0), ops)
-    return gate * curve.A * ops.exp(-curve.b * t_gap - curve.c * t_gap * t_gap)
+def longitudinal_reduction(gap: Any, curve: LongitudinalCurve, ops: Any = NP) -> Any:
+    """Longitudinal wake factor [-] of the longitudinal gap (> 0: this car is behind), in
+    the unit of the curve's coefficients (s or m)."""
+    gate = smoothstep5((gap - curve.t0) / (curve.t1 - curve.t0), ops)
+    return gate * curve.A * ops.exp(-curve.b * gap - curve.c * gap * gap)
 
 
 def lateral_reduction(y_gap_rel: Any, curve: LateralCurve, ops: Any = NP) -> Any:
@@ -67,32 +72,57 @@ def lateral_reduction(y_gap_rel: Any, curve: LateralCurve, ops: Any = NP) -> Any
     return curve.w * ops.exp(-x2 / curve.s1**2) + (1.0 - curve.w) * ops.exp(-x2 / curve.s2**2)
 
 
-def d_drag_long(t_gap: Any, ops: Any = NP) -> Any:
-    """delta_drag,long(t_gap) [-], t_gap in s."""
-    return longitudinal_reduction(t_gap, DRAG_LONG, ops)
+def longitudinal_gap(t_gap: Any, p: Any, v: Any = None) -> Any:
+    """The longitudinal curves' argument: the time gap t_gap [s] itself (``wake_gap =
+    "time"``) or the distance t_gap * v [m] at this car's speed v [m/s] ("distance")."""
+    if p.wake_gap == "time":
+        return t_gap
+    if v is None:
+        raise ValueError(
+            f"wake set {p.wake_set!r} takes the distance gap t_gap * v: pass this car's "
+            "speed v [m/s]"
+        )
+    return t_gap * v
 
 
-def d_down_long(t_gap: Any, ops: Any = NP) -> Any:
-    """delta_down,long(t_gap) [-], t_gap in s."""
-    return longitudinal_reduction(t_gap, DOWN_LONG, ops)
+def wake_gate(p: Any) -> Any:
+    """Longitudinal gap (s or m, as :func:`longitudinal_gap`) at or below which both
+    longitudinal curves are exactly 0 (the car is ahead): no wake to evaluate there."""
+    gate = np.minimum(p.wake_drag_long_t0, p.wake_down_long_t0)
+    return float(gate) if np.ndim(gate) == 0 else gate
 
 
-def d_drag_lat(y_gap_rel: Any, ops: Any = NP) -> Any:
+def d_drag_long(gap: Any, p: Any, ops: Any = NP) -> Any:
+    """delta_drag,long(gap) [-], the gap in the wake set's unit (s or m)."""
+    return longitudinal_reduction(gap, wake_curve(p, "drag_long"), ops)
+
+
+def d_down_long(gap: Any, p: Any, ops: Any = NP) -> Any:
+    """delta_down,long(gap) [-], the gap in the wake set's unit (s or m)."""
+    return longitudinal_reduction(gap, wake_curve(p, "down_long"), ops)
+
+
+def d_drag_lat(y_gap_rel: Any, p: Any, ops: Any = NP) -> Any:
     """delta_drag,lat(y_gap / w_car) [-]."""
-    return lateral_reduction(y_gap_rel, DRAG_LAT, ops)
+    return lateral_reduction(y_gap_rel, wake_curve(p, "drag_lat"), ops)
 
 
-def d_down_lat(y_gap_rel: Any, ops: Any = NP) -> Any:
+def d_down_lat(y_gap_rel: Any, p: Any, ops: Any = NP) -> Any:
     """delta_down,lat(y_gap / w_car) [-]."""
-    return lateral_reduction(y_gap_rel, DOWN_LAT, ops)
+    return lateral_reduction(y_gap_rel, wake_curve(p, "down_lat"), ops)
 
 
-def wake_factors(t_gap: Any, y_gap: Any, p: VehicleParams, ops: Any = NP) -> tuple[Any, Any]:
+def wake_factors(
+    t_gap: Any, y_gap: Any, p: VehicleParams, ops: Any = NP, v: Any = None
+) -> tuple[Any, Any]:
     """(C_x_int, C_z_int) [-] felt by a car at time gap t_gap [s] and lateral gap y_gap [m]
-    to one other car (gaps are this car minus the other, docs/spec.md)."""
+    to one other car (gaps are this car minus the other, docs/spec.md), with the wake set
+    of this car's parameters ``p``; v [m/s] is this car's speed, needed by a set whose
+    longitudinal curves take the distance (``wake_gap = "distance"``)."""
+    g = longitudinal_gap(t_gap, p, v)
     x = y_gap / p.w_car
-    c_x = d_drag_long(t_gap, ops) * d_drag_lat(x, ops)
-    c_z = d_down_long(t_gap, ops) * d_down_lat(x, ops)
+    c_x = d_drag_long(g, p, ops) * d_drag_lat(x, p, ops)
+    c_z = d_down_long(g, p, ops) * d_down_lat(x, p, ops)
     return c_x, c_z
 
 
@@ -109,9 +139,41 @@ def combine_reductions(reductions: Sequence[Any]) -> Any:
     return 1.0 - keep
 
 
-def collision_margin(t_gap: Any, y_gap: Any, p: VehicleParams) -> Any:
-    """Collision ellipse (t_gap/t_gap_min)^2 + (y_gap/y_gap_min)^2 - 1 [-]; >= 0 is clear."""
-    return (t_gap / p.t_gap_min) ** 2 + (y_gap / p.y_gap_min) ** 2 - 1.0
+#: s, smoothing width of the collision ellipse's distance floor (see collision_margin)
+COLLISION_FLOOR_EPS = 0.005
+
+
+def collision_floor_on(p: Any) -> bool:
+    """Whether any car of ``p`` has the collision ellipse's distance floor (> 0 m)."""
+    return bool(np.any(np.asarray(p.collision_length_min) > 0))
+
+
+def collision_time_axis(p: Any, v: Any = None, ops: Any = NP) -> Any:
+    """Longitudinal semi-axis [s] of the collision ellipse of a car at speed v [m/s]:
+    t_gap_min, floored at the time collision_length_min / v the car needs to cover a car
+    length (when the floor is set, > 0) by a smooth maximum that exceeds the larger of
+    the two by at most COLLISION_FLOOR_EPS / 2 (twice differentiable for the NLP)."""
+    length = p.collision_length_min
+    if not collision_floor_on(p):
+        return p.t_gap_min
+    if v is None:
+        raise ValueError(
+            f"collision_length_min = {length} m needs this car's speed v [m/s] to give "
+            "the collision ellipse's time axis"
+        )
+    a, b = p.t_gap_min, length / v
+    return 0.5 * (a + b + ops.smooth_abs(a - b, COLLISION_FLOOR_EPS))
+
+
+def collision_margin(
+    t_gap: Any, y_gap: Any, p: VehicleParams, ops: Any = NP, v: Any = None
+) -> Any:
+    """Collision ellipse (t_gap/T)^2 + (y_gap/y_gap_min)^2 - 1 [-]; >= 0 is clear. T is
+    t_gap_min [s], or with a distance floor (``collision_length_min`` > 0) the smooth
+    maximum of t_gap_min and collision_length_min / v at this car's speed v [m/s]."""
+    if not collision_floor_on(p):
+        return (t_gap / p.t_gap_min) ** 2 + (y_gap / p.y_gap_min) ** 2 - 1.0
+    return (t_gap / collision_time_axis(p, v, ops)) ** 2 + (y_gap / p.y_gap_min) ** 2 - 1.0
 
 
 def aero_power(v: Any, a_lat: Any, c_x_int: Any, p: VehicleParams, ops: Any = NP) -> Any:

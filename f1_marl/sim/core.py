@@ -48,11 +48,12 @@ from f1_marl.physics import (
     centerline_speed,
     dec_force_max,
     engine_power,
+    envelope_cap,
     envelope_margins,
     euler_step,
     gearbox_power,
     internal_battery_power,
-    lat_force_max,
+    lateral_grip,
     lateral_usage,
     mguk_dc_power,
     mguk_mech_power,
@@ -269,7 +270,7 @@ def controls_from_normalized(
     lo, hi = p.u_low, p.u_high
     P_kdc = mguk_dc_from_normalized(mguk, p, ops)
     v = x.v
-    grip = (1.0 - c_z) * lat_force_max(v, p) / p.m
+    grip = lateral_grip(v, c_z, p) / p.m
     a_lat = v * centerline_speed(v, x.y, x.phi, gamma, ops) * gamma + lateral * grip
     return Control(
         P_f=(0.5 * p.P_f_max) * (throttle + 1.0),
@@ -427,15 +428,15 @@ def _fit_envelope(
     and the cars for which even the last lever did not suffice."""
     W = ops.where
     hi_u = control_bounds(p)[1]
-    cap = (1.0 - c_z) ** 2
-    lat = lateral_usage(v, a_lat, p)
+    cap = envelope_cap(c_z, p)
+    lat = lateral_usage(v, a_lat, p, c_z)
     shrink = lat > cap
     a_lat = W(shrink, a_lat * ops.sqrt(cap / ops.fmax(lat, 1e-300)), a_lat)
     lat = W(shrink, cap, lat)
     room = ops.sqrt(ops.fmax(cap - lat, 0.0))
     F_long = propulsive_power(P_f, P_k, P_brk, p) / v
-    F_hi = room * acc_force_max(v, p)
-    F_lo = -room * dec_force_max(v, p)
+    F_hi = room * acc_force_max(v, p, c_z)
+    F_lo = -room * dec_force_max(v, p, c_z)
     too_high = F_long > F_hi
     too_low = F_long < F_lo
     stuck: Any = False
@@ -475,7 +476,7 @@ def _fit_envelope(
 
     if ops.any(stuck):  # last resort: the lateral acceleration gives way
         F_long = propulsive_power(P_f, P_k, P_brk, p) / v
-        F_max = W(F_long >= 0.0, acc_force_max(v, p), dec_force_max(v, p))
+        F_max = W(F_long >= 0.0, acc_force_max(v, p, c_z), dec_force_max(v, p, c_z))
         long_use = (F_long / F_max) ** 2
         lat_room = ops.fmax(cap - long_use, 0.0)
         give = stuck & (lat > lat_room)

@@ -21,7 +21,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from f1_marl._arrays import readonly as _readonly
-from f1_marl.physics.aero import DOWN_LONG, DRAG_LONG
+from f1_marl.physics.aero import wake_gate
 from f1_marl.physics.aero_modes import (
     MODE_FIELDS,
     aero_mask,
@@ -37,14 +37,12 @@ from f1_marl.physics.deployment import (
 from f1_marl.physics.limits import control_bounds, mguk_dc_box
 from f1_marl.physics.powertrain import gearbox_peak_power
 from f1_marl.scenario import Scenario
-from f1_marl.vehicle import VehicleParams
-
-#: Time gap [s] at or below which every longitudinal wake curve is exactly 0 (the car
-#: is ahead): the wake need not be evaluated there.
-WAKE_GATE = min(DRAG_LONG.t0, DOWN_LONG.t0)
+from f1_marl.vehicle import CHOICE_FIELDS, WAKE_CURVE_FIELDS, VehicleParams
 
 _BOUND_FIELDS = ("u_low", "u_high")  # per-car Control tuples, not stacked field by field
 _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(VehicleParams) if f.name != "name")
+#: Text fields: the model switches every car of one race must share (they select code).
+_SHARED_CHOICES = tuple(name for name in CHOICE_FIELDS if name != "wake_set")
 
 
 @dataclass(frozen=True)
@@ -107,6 +105,7 @@ def car_namespace(p: VehicleParams, tol: Tolerances | None = None) -> SimpleName
     ns.tol_v = rtol * p.v_min  # m/s
     ns.tol_phi = rtol * p.phi_max  # rad
     ns.tol_y = tol.track  # m, track limits
+    ns.wake_gate = wake_gate(p)  # s or m, longitudinal gap below which no wake is felt
     return ns
 
 
@@ -119,18 +118,36 @@ def stack_namespaces(cars: Sequence[SimpleNamespace]) -> SimpleNamespace:
             continue
         values = [getattr(c, name) for c in cars]
         same = all(v == values[0] for v in values)
+        if name in CHOICE_FIELDS:
+            if not same and name in _SHARED_CHOICES:
+                raise ValueError(
+                    f"the cars of one race must share the vehicle field {name!r} (it "
+                    f"selects the interaction model's equations), got {values}"
+                )
+            setattr(out, name, values[0] if same else "mixed")
+            continue
         setattr(out, name, float(values[0]) if same else np.array(values, dtype=float))
     out.u_low, out.u_high = control_bounds(out)
     return out
 
 
 def pair_namespace(stacked: SimpleNamespace) -> SimpleNamespace:
-    """The fields the wake and collision functions read (w_car, y_gap_min, t_gap_min,
-    tol_collision), shaped (n_cars, 1) to broadcast over (n_envs, n_cars, n_cars - 1)."""
+    """The fields the wake and collision functions read (the wake curves and gate, w_car,
+    y_gap_min, t_gap_min, collision_length_min, tol_collision), shaped (n_cars, 1) to
+    broadcast over (n_envs, n_cars, n_cars - 1)."""
     out = SimpleNamespace()
-    for name in ("w_car", "y_gap_min", "t_gap_min", "tol_collision"):
+    for name in (
+        "w_car",
+        "y_gap_min",
+        "t_gap_min",
+        "collision_length_min",
+        "tol_collision",
+        "wake_gate",
+        *WAKE_CURVE_FIELDS,
+    ):
         value = getattr(stacked, name)
         setattr(out, name, value[:, None] if isinstance(value, np.ndarray) else value)
+    out.wake_gap, out.wake_set = stacked.wake_gap, stacked.wake_set
     return out
 
 

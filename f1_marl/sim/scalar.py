@@ -89,8 +89,8 @@ def wake(model: SimModel, state: RaceState) -> tuple[tuple[float, float], ...]:
             if j != i:
                 xj = cars[j]
                 t_gap = xi.t - xj.t
-                felt = wake_felt(t_gap, active[i], active[j])
-                a, b = pair_wake(t_gap, xi.y - xj.y, felt, model.cars[i], MATHX)
+                felt = wake_felt(t_gap, xi.v, active[i], active[j], model.cars[i])
+                a, b = pair_wake(t_gap, xi.y - xj.y, xi.v, felt, model.cars[i], MATHX)
                 cx.append(a)
                 cz.append(b)
         out.append((float(combine_reductions(cx)), float(combine_reductions(cz))))
@@ -108,7 +108,11 @@ def collisions(model: SimModel, cars: Sequence[State], active: Sequence[bool]) -
         if active[i]:
             xi, p = cars[i], model.cars[i]
             for j in range(n):
-                if j != i and active[j] and pair_collides(xi.t - cars[j].t, xi.y - cars[j].y, p):
+                if (
+                    j != i
+                    and active[j]
+                    and pair_collides(xi.t - cars[j].t, xi.y - cars[j].y, xi.v, p, MATHX)
+                ):
                     hit[i] = True
                     break
     return hit

@@ -33,7 +33,9 @@ from f1_marl.sim.core import LIMITS, NPX, advance_car
 from f1_marl.sim.model import SimModel, step_params
 from f1_marl.sim.pairs import lap_end, pair_collides, pair_wake, wake_felt
 
-_E_F, _T, _E_K2ES, _Y = (STATE_NAMES.index(k) for k in ("E_f", "t", "E_K2ES", "y"))
+_E_F, _T, _E_K2ES, _Y, _V = (
+    STATE_NAMES.index(k) for k in ("E_f", "t", "E_K2ES", "y", "v")
+)
 
 
 class SimState(NamedTuple):
@@ -141,12 +143,13 @@ def wake(model: SimModel, state: SimState) -> tuple[np.ndarray, np.ndarray]:
     if not model.wake or model.n_cars < 2:
         return np.zeros(shape), np.zeros(shape)
     t_gap, y_gap = _gaps(model, state.t, state.y)
+    v = state.v[:, :, None]  # this car's speed, against each other car
     act = state.active
     if act.all():  # every car racing: only the gaps decide
-        felt = wake_felt(t_gap, True, True)
+        felt = wake_felt(t_gap, v, True, True, model.pairs)
     else:
-        felt = wake_felt(t_gap, act[:, :, None], of_others(model, act))
-    cx, cz = pair_wake(t_gap, y_gap, felt, model.pairs, NPX)
+        felt = wake_felt(t_gap, v, act[:, :, None], of_others(model, act), model.pairs)
+    cx, cz = pair_wake(t_gap, y_gap, v, felt, model.pairs, NPX)
     if np.ndim(cx) == 0:  # no pair feels a wake
         return np.zeros(shape), np.zeros(shape)
     n_other = model.n_cars - 1
@@ -156,13 +159,17 @@ def wake(model: SimModel, state: SimState) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def collisions(model: SimModel, t: np.ndarray, y: np.ndarray, active: np.ndarray) -> np.ndarray:
+def collisions(
+    model: SimModel, t: np.ndarray, y: np.ndarray, v: np.ndarray, active: np.ndarray
+) -> np.ndarray:
     """Cars (n_envs, n_cars) inside the collision ellipse of another racing car (beyond
-    the tolerance), from times t [s] and offsets y [m] at a common node."""
+    the tolerance), from times t [s], offsets y [m] and speeds v [m/s] at a common node."""
     if not model.collision or model.n_cars < 2:
         return np.zeros(t.shape, dtype=bool)
     t_gap, y_gap = _gaps(model, t, y)
-    hit = pair_collides(t_gap, y_gap, model.pairs) & of_others(model, active)
+    hit = pair_collides(t_gap, y_gap, v[:, :, None], model.pairs, NPX) & of_others(
+        model, active
+    )
     return hit.any(axis=2) & active
 
 
@@ -241,7 +248,7 @@ def step(
         wall=out.wall & act,
         stalled=stalled,
         spun=spun,
-        collision=collisions(model, fields[_T], fields[_Y], act),
+        collision=collisions(model, fields[_T], fields[_Y], fields[_V], act),
         line=line,
         finished=finished,
         E_f_end=E_f_end,

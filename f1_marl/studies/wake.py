@@ -1,7 +1,8 @@
 """The wake a car feels, split into its longitudinal and lateral parts (paper eq. 9-10).
 
-C_x_int = delta_drag,long(t_gap) * delta_drag,lat(y_gap / w_car), and the same for the
-downforce, computed by the one model (:mod:`f1_marl.physics.aero`) at the interval
+C_x_int = delta_drag,long(g) * delta_drag,lat(y_gap / w_car), and the same for the
+downforce (g the longitudinal gap of the car's wake set: the time gap, or the distance
+t_gap * v), computed by the one model (:mod:`f1_marl.physics.aero`) at the interval
 starts, where the solver evaluates them; for two cars the product equals the
 ``c_x_int`` / ``c_z_int`` a solution stores.
 """
@@ -12,7 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from f1_marl.physics.aero import d_drag_lat, d_drag_long, d_down_lat, d_down_long
+from f1_marl.physics.aero import (
+    d_down_lat,
+    d_down_long,
+    d_drag_lat,
+    d_drag_long,
+    longitudinal_gap,
+)
 
 
 @dataclass(frozen=True)
@@ -56,13 +63,16 @@ class WakeSplit:
 def wake_split(solution, car: str = "B", other: str = "A") -> WakeSplit:
     """The wake ``car`` feels from ``other`` in ``solution``, split (module docstring)."""
     t_gap, y_gap = (g[:-1] for g in solution.gap(car, other))
-    x = y_gap / solution.car(car).params.w_car
+    sol_car = solution.car(car)
+    p = sol_car.params
+    x = y_gap / p.w_car
+    g = longitudinal_gap(t_gap, p, sol_car.state("v")[:-1])
     return WakeSplit(
         s=np.asarray(solution.s[:-1], float),
         t_gap=t_gap,
         y_gap=y_gap,
-        drag_long=np.asarray(d_drag_long(t_gap)),
-        drag_lat=np.asarray(d_drag_lat(x)),
-        down_long=np.asarray(d_down_long(t_gap)),
-        down_lat=np.asarray(d_down_lat(x)),
+        drag_long=np.asarray(d_drag_long(g, p)),
+        drag_lat=np.asarray(d_drag_lat(x, p)),
+        down_long=np.asarray(d_down_long(g, p)),
+        down_lat=np.asarray(d_down_lat(x, p)),
     )
