@@ -14,7 +14,12 @@ File format (every field optional except ``[[car]]`` entries; units SI)::
     mesh_refinement = 4.0
     wake = true
     collision = true
-    start = "flying"           # "flying": v, y, phi periodic over the lap; "fixed": given
+    start = "common"           # "common" (default for 2+ cars): every car at the same
+                               # speed and heading, each at its own time and offset;
+                               # "flying" (default for one car): v, y, phi periodic over
+                               # the lap; "fixed": each car's given v, y, phi
+    model = "preset"           # "preset": the presets' interaction model; "paper": the
+                               # paper's wake, whole-envelope grip loss, time ellipse
 
     [[car]]
     name = "A"
@@ -56,7 +61,14 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 DEFAULT_SCENARIO = "default"
-_START_MODES = ("flying", "fixed")
+_START_MODES = ("flying", "fixed", "common")
+START_MODES = _START_MODES  # public name
+#: Interaction models by name: the vehicle fields each sets on every car (docs/spec.md,
+#: "The paper's settings by name"); "preset" keeps the presets' own.
+MODELS: dict[str, dict[str, Any]] = {
+    "preset": {},
+    "paper": {"wake_set": "paper", "grip_loss": "envelope", "collision_length_min": 0.0},
+}
 _RANGE_FIELDS = ("t_init_range", "y_init_range", "E_b0_range")
 _CAR_KEYS = {"name", "preset", "t_init", "y_init", "v_init", "phi_init", *_RANGE_FIELDS}
 _SCENARIO_KEYS = {
@@ -68,6 +80,7 @@ _SCENARIO_KEYS = {
     "wake",
     "collision",
     "start",
+    "model",
 }
 
 
@@ -78,9 +91,9 @@ class CarSpec:
     name: str
     params: VehicleParams
     t_init: float = 0.0  # s, time at s = 0
-    y_init: float = 0.0  # m, lateral offset at s = 0 (start = "fixed", or env reset)
-    v_init: float = 0.0  # m/s at s = 0; 0 lets the consumer choose
-    phi_init: float = 0.0  # rad at s = 0
+    y_init: float = 0.0  # m, lateral offset at s = 0 (start "fixed"/"common", env reset)
+    v_init: float = 0.0  # m/s at s = 0; 0 lets the consumer choose ("common": first car's)
+    phi_init: float = 0.0  # rad at s = 0 ("common": the first car's for every car)
     t_init_range: tuple[float, float] | None = None  # s, env reset draws from it
     y_init_range: tuple[float, float] | None = None  # m
     E_b0_range: tuple[float, float] | None = None  # J
@@ -97,13 +110,41 @@ class Scenario:
     mesh_refinement: float = 4.0
     wake: bool = True
     collision: bool = True
-    start: str = "flying"
+    #: "common", "flying" or "fixed"; "auto" (the default) is "common" for two or more
+    #: cars and "flying" for one (docs/spec.md, "The start of a race")
+    start: str = "auto"
     description: str = ""
     source: str = "<memory>"
     #: explicit straight-mode zones [s_start, s_end] [m] (``[aero] straight_zones``),
     #: taking precedence over the track file's and the derived rule; None: not set
     straight_zones: tuple[tuple[float, float], ...] | None = None
+    #: interaction model the cars' parameters were set to (:data:`MODELS`), for reports
+    model: str = "preset"
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.start == "auto":
+            object.__setattr__(self, "start", "common" if len(self.cars) >= 2 else "flying")
+        if self.start not in _START_MODES:
+            raise ScenarioError(
+                f"{self.source}: start must be one of {_START_MODES}, got {self.start!r}"
+            )
+        if self.model not in MODELS:
+            raise ScenarioError(
+                f"{self.source}: model must be one of {sorted(MODELS)}, got {self.model!r}"
+            )
+        if self.start == "common" and self.cars:
+            first = self.cars[0]
+            for c in self.cars[1:]:
+                for key in ("v_init", "phi_init"):
+                    if getattr(c, key) != getattr(first, key):
+                        raise ScenarioError(
+                            f"{self.source}: start = 'common' gives every car the first "
+                            f"car's speed and heading, but car {c.name!r} sets {key} = "
+                            f"{getattr(c, key):g} against {first.name!r}'s "
+                            f"{getattr(first, key):g}; give it on the first car only, or "
+                            "use start = 'fixed' for per-car start states"
+                        )
 
     @property
     def car_names(self) -> tuple[str, ...]:
@@ -207,7 +248,30 @@ def on_preset(scenario: Scenario, preset: str) -> Scenario:
         new = dataclasses.replace(car, params=params)
         _check_battery_range(new, where)
         cars.append(new)
-    return dataclasses.replace(scenario, cars=tuple(cars), _cache=dict(scenario._cache))
+    out = dataclasses.replace(scenario, cars=tuple(cars), _cache=dict(scenario._cache))
+    return with_model(out, scenario.model)
+
+
+def with_model(scenario: Scenario, model: str) -> Scenario:
+    """The scenario with every car on interaction model ``model`` (:data:`MODELS`):
+    "paper" sets the paper's wake set, whole-envelope grip loss and the collision
+    ellipse without distance floor; "preset" leaves the cars' parameters as they are
+    (it does not undo an earlier "paper": reload the scenario for that)."""
+    if model not in MODELS:
+        raise ScenarioError(
+            f"{scenario.source}: model must be one of {sorted(MODELS)}, got {model!r}"
+        )
+    fields = MODELS[model]
+    if not fields:
+        return scenario
+    cars = []
+    for car in scenario.cars:
+        try:
+            params = car.params.replace(**fields)
+        except InvalidParameterError as exc:
+            raise ScenarioError(f"{scenario.source}: car {car.name!r}: {exc}") from None
+        cars.append(dataclasses.replace(car, params=params))
+    return dataclasses.replace(scenario, cars=tuple(cars), model=model, _cache={})
 
 
 def scenario_names() -> list[str]:
@@ -349,15 +413,21 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
                 f" got {head['start']!r}"
             )
         kwargs["start"] = head["start"]
+    model = head.get("model", "preset")
+    if model not in MODELS:
+        raise ScenarioError(
+            f"{source}: [scenario]: field 'model' must be one of {sorted(MODELS)}, got {model!r}"
+        )
     if "straight_zones" in aero:
         kwargs["straight_zones"] = _zones(aero["straight_zones"], source)
-    return Scenario(
+    scenario = Scenario(
         name=head.get("name", Path(source).stem),
         description=head.get("description", ""),
         cars=cars,
         source=source,
         **kwargs,
     )
+    return with_model(scenario, model)
 
 
 @functools.lru_cache(maxsize=64)
@@ -411,7 +481,13 @@ def load_scenario(
         raise ScenarioError(
             f"{scenario.source}: cannot override {unknown}; allowed: {sorted(allowed)}"
         )
-    return scenario.replace(**changes) if changes else scenario
+    model = changes.pop("model", None)
+    if "start" in changes and changes["start"] not in (*_START_MODES, "auto"):
+        raise ScenarioError(
+            f"{scenario.source}: start must be one of {_START_MODES}, got {changes['start']!r}"
+        )
+    scenario = scenario.replace(**changes) if changes else scenario
+    return with_model(scenario, model) if model is not None else scenario
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
@@ -439,6 +515,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "wake": scenario.wake,
         "collision": scenario.collision,
         "start": scenario.start,
+        "model": scenario.model,
         "source": scenario.source,
         "straight_zones": (
             None if scenario.straight_zones is None else [list(z) for z in scenario.straight_zones]
@@ -474,6 +551,7 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         wake=data["wake"],
         collision=data["collision"],
         start=data["start"],
+        model=data.get("model", "preset"),
         source=source,
         straight_zones=(
             None if data.get("straight_zones") is None else _zones(data["straight_zones"], source)

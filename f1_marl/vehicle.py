@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from f1_marl.errors import InvalidParameterError
+from f1_marl.wake_curves import LongitudinalCurve, longitudinal_peak
 
 try:  # Python >= 3.11
     import tomllib
@@ -297,15 +298,11 @@ def _validate_wake(p: VehicleParams, source: str) -> None:
                 f"{where}: needs A >= 0 and a curve that fades far behind (c > 0, or "
                 f"c = 0 and b > 0); got A = {A:g}, b = {b:g}, c = {c:g}"
             )
-        # The gate is at most 1, so the curve stays below A exp(-b g - c g^2) on g >= t0,
-        # whose largest value is at max(t0, -b / 2c): a sufficient bound, exact beyond t1.
-        g_peak = max(t0, -b / (2.0 * c)) if c > 0 else t0
-        bound = A * math.exp(-b * g_peak - c * g_peak * g_peak)
-        if not bound < 1.0:
+        g_peak, peak = longitudinal_peak(LongitudinalCurve(t0, t1, A, b, c))
+        if not peak < 1.0:
             raise InvalidParameterError(
                 f"{where}: the factor must stay below 1 (a wake removes part of the drag or "
-                f"downforce, never all of it): A exp(-b g - c g^2) reaches {bound:.4g} at "
-                f"g = {g_peak:g} {unit}"
+                f"downforce, never all of it); it reaches {peak:.4g} at g = {g_peak:g} {unit}"
             )
     for curve in ("drag_lat", "down_lat"):
         w, s1, s2 = (getattr(p, f"wake_{curve}_{k}") for k in WAKE_LAT_COEFFS)

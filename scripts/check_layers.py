@@ -38,10 +38,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
 
 #: Upward imports on purpose, each deferred inside a function: the learned drivers of
 #: the drivers' registry are read by the RL layer's model-folder reader.
-ALLOWED = {
-    ("f1_marl.drivers.specs", "f1_marl.rl.saved"),
-    ("f1_marl.drivers.specs", "f1_marl.distributed.rllib_policy"),
-}
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def module_name(path: Path) -> str:

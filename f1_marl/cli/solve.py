@@ -20,7 +20,7 @@ from f1_marl.games.response import ResponseSolvers
 from f1_marl.games.runner import run_game
 from f1_marl.games.verify import combined_verdict
 from f1_marl.ocp.solver import LINEAR_SOLVER, SolverOptions, game_solver_options
-from f1_marl.scenario import Scenario, load_scenario, on_preset
+from f1_marl.scenario import MODELS, START_MODES, Scenario, load_scenario, on_preset
 from f1_marl.validation import finite_number, positive_number, whole_number
 
 GAMES = game_names()
@@ -46,6 +46,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     solve.add_argument("--track", help="track name or path (overrides the scenario's)")
     solve.add_argument(
         "--preset", help="vehicle preset of every car, e.g. f1-2026 (overrides the scenario's)"
+    )
+    solve.add_argument(
+        "--model",
+        choices=sorted(MODELS),
+        help="interaction model of every car: 'paper' (the paper's wake, whole-envelope "
+        "grip loss, time collision ellipse) or 'preset' (the presets' own, the default)",
+    )
+    solve.add_argument(
+        "--start",
+        choices=START_MODES,
+        help="start of the lap: 'common' (every car at the first car's solo flying-lap "
+        "start speed; the default for 2+ cars), 'flying' (each car's own end of lap; the "
+        "default for one car) or 'fixed' (the scenario's v_init, y_init, phi_init)",
     )
     solve.add_argument(
         "--n",
@@ -136,15 +149,21 @@ def check_solve_arguments(parser: argparse.ArgumentParser, args: argparse.Namesp
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """The scenario of ``f1-marl solve``: ``--scenario`` with ``--track``, ``--n``,
-    ``--preset``, ``--gap`` [s] and ``--energy-target`` [MJ] applied."""
+    ``--start``, ``--preset``, ``--model``, ``--gap`` [s] and ``--energy-target`` [MJ]
+    applied (the model after the preset: ``--preset f1-2025 --model paper`` is the 2025
+    car with the paper's interaction)."""
     changes: dict[str, Any] = {}
     if args.track:
         changes["track"] = args.track
     if args.n:
         changes["mesh_n"] = args.n
+    if getattr(args, "start", None):
+        changes["start"] = args.start
     scenario = load_scenario(args.scenario, **changes)
     if args.preset:
         scenario = on_preset(scenario, args.preset)
+    if getattr(args, "model", None):
+        scenario = load_scenario(scenario, model=args.model)
     if args.gap is not None:
         try:
             scenario = scenario.with_gap(args.gap)

@@ -120,7 +120,9 @@ class F1RacingEnv(ParallelEnv):
     offset y_init, heading phi_init and battery E_b0 from the scenario; where the
     scenario gives ``t_init_range``, ``y_init_range`` or ``E_b0_range`` these are drawn
     uniformly by ``reset(seed)`` (from the env's own generator only; offsets are kept
-    within the track limits). Speed: the scenario's v_init if > 0, else the
+    within the track limits). Speed: with a ``common`` start (the default for two or
+    more cars) every car's the same, the solver's (the first car's v_init, else its
+    solo flying lap's start speed); otherwise each car's v_init if > 0, else the
     quasi-steady speed at s = 0. ``reset(options={"start": {agent: {"t", "v", "y",
     "phi", "E_b"}}})`` sets any of these exactly (a solver solution's start, say).
     Every start value is checked against the model's limits

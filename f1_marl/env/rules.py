@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from f1_marl.errors import EnvArgumentError
+from f1_marl.ocp.car_solver import common_start_speed
 from f1_marl.ocp.guess import quasi_steady_speed
 from f1_marl.physics.deployment import override_granted
 from f1_marl.physics.limits import StartRange, start_bounds
@@ -175,8 +176,13 @@ def retire_reason(stalled: Any, spun: Any, off: Any, ops: Any) -> Any:
 
 
 def start_speeds(scenario: Scenario) -> np.ndarray:
-    """Start speed [m/s] of each car: the scenario's v_init if > 0, else the
-    quasi-steady speed of the solver's initial guess at s = 0."""
+    """Start speed [m/s] of each car. A ``common`` start (the default for two or more
+    cars): every car the same, the solver's (:func:`~f1_marl.ocp.car_solver.
+    common_start_speed`: the first car's v_init, else its solo flying lap's start speed).
+    Otherwise each car's v_init if > 0, else the quasi-steady speed of the solver's
+    initial guess at s = 0."""
+    if scenario.start == "common":
+        return np.full(len(scenario.cars), common_start_speed(scenario))
     mesh = scenario.mesh()
     return np.array(
         [

@@ -30,7 +30,7 @@ import numpy as np
 
 from f1_marl.games.ibr import position_order
 from f1_marl.games.response import Progress
-from f1_marl.ocp.car_solver import make_car_solution
+from f1_marl.ocp.car_solver import make_car_solution, nlp_start, start_values
 from f1_marl.ocp.kkt import KKTBlock, kkt_block
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
@@ -124,7 +124,7 @@ class GameNLP:
                 others=[o for o in names if o != n],
                 wake=scenario.wake,
                 collision=scenario.collision,
-                start=scenario.start,
+                start=nlp_start(scenario),
             )
             for n in names
         }
@@ -178,9 +178,10 @@ class GameNLP:
         q_syms, q_values = [], []
         for n in names:
             pr = self.problems[n]
-            for other, (t_sl, y_sl) in pr.others.items():
-                q_syms += [pr.q[t_sl], pr.q[y_sl]]
-                q_values += [self.problems[other].t_nodes, self.problems[other].y_nodes]
+            for other, (t_sl, y_sl, v_sl) in pr.others.items():
+                q_syms += [pr.q[t_sl], pr.q[y_sl], pr.q[v_sl]]
+                o = self.problems[other]
+                q_values += [o.t_nodes, o.y_nodes, o.v_nodes]
         q_all, q_expr = ca.vertcat(*q_syms), ca.vertcat(*q_values)
         g_all = ca.substitute(ca.vertcat(*g_parts), q_all, q_expr)
         cost = ca.substitute(cost, q_all, q_expr)
@@ -220,7 +221,7 @@ class GameNLP:
             spec = self.scenario.car(n)
             parts.append(
                 self.problems[n].param_values(
-                    spec.t_init, spec.params, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
+                    spec.t_init, spec.params, **start_values(self.scenario, n)
                 )
             )
         return np.concatenate(parts + [[eps, leader_bound, weight]])

@@ -203,7 +203,9 @@ class ResponseSolvers:
         what the parallel starts run in each process."""
         parsed = [parse_start(kind) for kind in starts]
         solver = self.solver(car)
-        others = {n: (c.state("t"), c.state("y")) for n, c in current.items() if n != car}
+        others = {
+            n: (c.state("t"), c.state("y"), c.state("v")) for n, c in current.items() if n != car
+        }
         best: tuple[CarSolution, NlpResult] | None = None
         attempts: list[Attempt] = []
 

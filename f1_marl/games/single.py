@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from f1_marl.ocp.car_solver import CarSolver, OtherTrajectories, StartPoint
+from f1_marl.ocp.car_solver import CarSolver, OtherTrajectories, StartPoint, resolve_start
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import SolverOptions, raise_if_failed
 from f1_marl.scenario import Scenario, load_scenario
@@ -43,6 +43,8 @@ def solve_single(
     scenario = (
         load_scenario(scenario or "default") if not isinstance(scenario, Scenario) else scenario
     )
+    # a common start's speed is the whole race's: kept when the car is taken alone
+    scenario = resolve_start(scenario)
     car = scenario.car_or_first(car)
     solver = solver or CarSolver(scenario, car, options=options)
     car_sol, result = solver.solve(start=_start(solver, guess, car))
@@ -102,7 +104,9 @@ def _trajectories(fixed: Solution | OtherTrajectories, names: list[str]) -> dict
         missing = [n for n in names if n not in fixed.cars]
         if missing:
             raise ValueError(f"the fixed solution has no trajectory for car(s) {missing}")
-        return {n: (fixed.cars[n].state("t"), fixed.cars[n].state("y")) for n in names}
+        return {
+            n: tuple(fixed.cars[n].state(k) for k in ("t", "y", "v")) for n in names
+        }
     if not isinstance(fixed, Mapping):
         raise TypeError("fixed must be a Solution or a mapping name -> (t, y)")
     return {n: (np.asarray(fixed[n][0]), np.asarray(fixed[n][1])) for n in names}

@@ -1,8 +1,28 @@
 """One car's problem compiled once and solved many times: alone, or as a best response
-to other cars whose node times and lateral offsets are given (NLP parameters)."""
+to other cars whose node times and lateral offsets are given (NLP parameters).
+
+The start of a race (docs/spec.md, "The start of a race"), whose values are parameters
+of every car's problem:
+
+* ``flying`` (the default for one car): v, y and phi at the line are the car's own
+  values at the end of its lap (periodic), free for the optimizer;
+* ``fixed``: each car's given ``v_init``, ``y_init``, ``phi_init``;
+* ``common`` (the default for two or more cars): every car crosses the line at the same
+  speed and heading, each at its own time ``t_init`` and offset ``y_init``; the lap's
+  end is free. The speed is the first car's ``v_init`` when it gives one (> 0), else
+  the start speed of the first car's solo flying lap (solved once per scenario and
+  process, :func:`reference_start_speed`); the heading is the first car's ``phi_init``.
+
+So in a game no car's start depends on how the lap ends for it (with ``flying`` a car
+that ends its lap in clean air with energy to spare would also start faster). ``fixed``
+and ``common`` are the same NLP (:func:`nlp_start`); they differ in the values.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -27,10 +47,13 @@ from f1_marl.ocp.transcription import (
     car_variables,
     pack_variables,
 )
+from f1_marl.errors import ScenarioError
+from f1_marl.physics.aero import collision_floor_on
 from f1_marl.scenario import Scenario, scenario_to_dict
 
-#: Fixed trajectories of other cars: name -> (t at the N nodes [s], y at the N nodes [m]).
-OtherTrajectories = Mapping[str, tuple[np.ndarray, np.ndarray]]
+#: Fixed trajectories of other cars: name -> (t [s], y [m], v [m/s]) at the N nodes (v
+#: may be left out where no collision floor reads it: a pair (t, y)).
+OtherTrajectories = Mapping[str, tuple[np.ndarray, ...]]
 
 
 @dataclass
@@ -111,7 +134,7 @@ class CarSolver:
             others=self.others,
             wake=scenario.wake,
             collision=scenario.collision,
-            start=scenario.start,
+            start=nlp_start(scenario),
         )
         pr = self.problem
         self.n_h = int(pr.h.shape[0])
@@ -152,24 +175,39 @@ class CarSolver:
         other cars' t and y at the nodes."""
         spec = self.scenario.car(self.car)
         own = self.problem.param_values(
-            spec.t_init, spec.params, v0=spec.v_init, y0=spec.y_init, phi0=spec.phi_init
+            spec.t_init, spec.params, **start_values(self.scenario, self.car)
         )
         parts = [own]
         for name in self.others:
             if others is None or name not in others:
                 raise ValueError(f"best response of {self.car!r} needs the trajectory of {name!r}")
-            t, y = others[name]
-            n = self.mesh.n
-            t, y = np.asarray(t, float), np.asarray(y, float)
-            if t.shape != (n,) or y.shape != (n,):
-                raise ValueError(
-                    f"trajectory of {name!r} must have {n} node values, got "
-                    f"t {t.shape}, y {y.shape}"
-                )
-            if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
-                raise ValueError(f"trajectory of {name!r} holds NaN or infinite values")
-            parts += [t, y]
+            parts += self._other_nodes(name, others[name])
         return np.concatenate(parts)
+
+    def _other_nodes(self, name: str, trajectory: tuple[np.ndarray, ...]) -> list[np.ndarray]:
+        """The q entries of car ``name``: its t, y and v at the nodes, checked (v may be
+        left out where this car has no collision floor: zeros, read by nothing)."""
+        n = self.mesh.n
+        if len(trajectory) not in (2, 3):
+            raise ValueError(
+                f"trajectory of {name!r} must be (t, y) or (t, y, v), got {len(trajectory)} arrays"
+            )
+        values = [np.asarray(a, float) for a in trajectory]
+        if len(values) == 2:
+            if collision_floor_on(self.scenario.car(self.car).params):
+                raise ValueError(
+                    f"best response of {self.car!r}: its collision ellipse has a distance "
+                    f"floor, which reads the other car's speed: give {name!r} as (t, y, v)"
+                )
+            values.append(np.zeros(n))
+        for key, a in zip(("t", "y", "v"), values, strict=True):
+            if a.shape != (n,):
+                raise ValueError(
+                    f"trajectory of {name!r} must have {n} node values, got {key} {a.shape}"
+                )
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"trajectory of {name!r} holds NaN or infinite values ({key})")
+        return values
 
     def default_start(self) -> StartPoint:
         """Quasi-steady centerline guess (see :mod:`f1_marl.ocp.guess`)."""
@@ -286,3 +324,85 @@ def warm_options(options: SolverOptions, mu_init: float = WARM_MU_INIT) -> Solve
     from dataclasses import replace
 
     return replace(options, warm_start=True, mu_init=options.mu_init or mu_init)
+
+
+# --- the start of a race ------------------------------------------------------------
+
+
+def nlp_start(scenario: Scenario) -> str:
+    """The transcription's start mode for ``scenario``: "flying" or "fixed" (a
+    "common" start is a fixed start at the common values)."""
+    return "flying" if scenario.start == "flying" else "fixed"
+
+
+_REFERENCE: dict[str, float] = {}
+_LOCK = threading.Lock()
+
+
+def _reference_key(solo: Scenario) -> str:
+    data = scenario_to_dict(solo)
+    for key in ("name", "description", "source"):
+        data.pop(key, None)
+    return json.dumps(data, sort_keys=True, default=str)
+
+
+def reference_start_speed(scenario: Scenario) -> float:
+    """Start speed [m/s] of the first car's solo flying lap on the scenario's track and
+    mesh (the ``common`` start's speed when no ``v_init`` is given): the first car
+    alone, with its own parameters and battery target; solved once per process and
+    kept (the scenario's ``_cache`` and a table keyed by the solo scenario's data)."""
+    if "reference_start_speed" in scenario._cache:
+        return scenario._cache["reference_start_speed"]
+    first = scenario.cars[0]
+    solo = scenario.replace(
+        cars=(dataclasses.replace(first, v_init=0.0, phi_init=0.0, y_init=0.0),),
+        start="flying",
+    )
+    key = _reference_key(solo)
+    with _LOCK:
+        v0 = _REFERENCE.get(key)
+    if v0 is None:
+        solo._cache["mesh"] = scenario.mesh()  # same mesh: do not rebuild it
+        solver = CarSolver(solo, first.name)
+        car, result = solver.solve()
+        if not result.success:
+            raise ScenarioError(
+                f"{scenario.source}: start = 'common' takes the start speed of car "
+                f"{first.name!r}'s solo flying lap, and that solve failed ({result.status}); "
+                "give the first car a start speed v_init [m/s] instead"
+            )
+        v0 = float(car.state("v")[0])
+        with _LOCK:
+            _REFERENCE[key] = v0
+    scenario._cache["reference_start_speed"] = v0
+    return v0
+
+
+def common_start_speed(scenario: Scenario) -> float:
+    """The speed [m/s] every car of a ``common`` start crosses the line at: the first
+    car's v_init if > 0, else :func:`reference_start_speed`."""
+    first = scenario.cars[0]
+    return first.v_init if first.v_init > 0 else reference_start_speed(scenario)
+
+
+def start_values(scenario: Scenario, car: str) -> dict[str, float]:
+    """The fixed start of ``car`` as NLP parameter values ``v0`` [m/s], ``y0`` [m],
+    ``phi0`` [rad] (:data:`~f1_marl.ocp.transcription.FIXED_START_PARAMS`); for a
+    ``flying`` start they are not parameters and these are the scenario's values."""
+    spec = scenario.car(car)
+    if scenario.start == "common":
+        first = scenario.cars[0]
+        return {"v0": common_start_speed(scenario), "y0": spec.y_init, "phi0": first.phi_init}
+    return {"v0": spec.v_init, "y0": spec.y_init, "phi0": spec.phi_init}
+
+
+def resolve_start(scenario: Scenario) -> Scenario:
+    """The scenario with a ``common`` start's speed written into every car's v_init
+    (unchanged otherwise): a part of it (one car of a game, for a solo lap or a
+    training run) then starts as the whole race does, whichever car comes first."""
+    if scenario.start != "common" or scenario.cars[0].v_init > 0:
+        return scenario
+    v0 = common_start_speed(scenario)
+    cars = tuple(dataclasses.replace(c, v_init=v0) for c in scenario.cars)
+    out = dataclasses.replace(scenario, cars=cars, _cache=dict(scenario._cache))
+    return out

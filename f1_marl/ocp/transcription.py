@@ -62,6 +62,8 @@ PARAM_NAMES = ("t_init", "E_b0", "dE_b_target")
 #: cars that differ in these alone are the same NLP (one build serves them all).
 VEHICLE_PARAM_FIELDS = ("E_b0", "dE_b_target")
 FIXED_START_PARAMS = ("v0", "y0", "phi0")
+#: What a car's problem sees of each other car, at every node (its ``q``, in this order).
+OTHER_CAR_NODE_STATES = ("t", "y", "v")
 
 _ROW = {key: i for i, key in enumerate(STATE_NAMES)}  # row of each state in X
 _FLYING_FREE_START = ("v", "y", "phi")
@@ -92,8 +94,8 @@ class AgentProblem:
     """Symbols, bounds, constraints and cost of one car's OCP on a mesh.
 
     ``w`` are the car's own (scaled) variables with bounds ``lbw <= w <= ubw``; ``p`` its
-    parameters (``param_names``); ``q`` the other cars' node times and offsets
-    (``others``: name -> (t, y) slices of q). Constraints: ``h == 0`` and
+    parameters (``param_names``); ``q`` the other cars' node times, offsets and speeds
+    (``others``: name -> (t, y, v) slices of q, :data:`OTHER_CAR_NODE_STATES`). Constraints: ``h == 0`` and
     ``lbg <= g <= ubg``; cost ``J`` = own lap time [s]. ``X`` (7 x N) and ``U``
     (6 x N-1) are the unscaled states and interval variables as expressions of w, p.
     """
@@ -137,6 +139,11 @@ class AgentProblem:
     def t_nodes(self) -> ca.SX:
         """This car's time at the N nodes [s] (expression of w, p)."""
         return self.X[_ROW["t"], :].T
+
+    @property
+    def v_nodes(self) -> ca.SX:
+        """This car's speed at the N nodes [m/s] (expression of w, p)."""
+        return self.X[_ROW["v"], :].T
 
     @property
     def y_nodes(self) -> ca.SX:
@@ -202,14 +209,17 @@ def interval_function(params: VehicleParams) -> ca.Function:
 def pair_function(params: VehicleParams) -> ca.Function:
     """Wake felt from, and collision margin to, one other car at one node.
 
-    Inputs: t, y, v (this car), t_o, y_o (the other car). Outputs: C_x_int, C_z_int,
-    collision margin (>= 0 clear). This car's speed enters where the wake set takes the
-    distance gap or the collision ellipse has a distance floor.
+    Inputs: t, y, v (this car), t_o, y_o, v_o (the other car). Outputs: C_x_int,
+    C_z_int, collision margin (>= 0 clear). This car's speed enters where the wake set
+    takes the distance gap; the collision ellipse's distance floor takes the pair's mean
+    speed, so that both cars of a pair keep the same ellipse (two slightly different
+    ones, each active for one car, leave the KKT games degenerate).
     """
-    t, y, v, t_o, y_o = (ca.SX.sym(k) for k in ("t", "y", "v", "t_o", "y_o"))
+    names = ("t", "y", "v", "t_o", "y_o", "v_o")
+    t, y, v, t_o, y_o, v_o = (ca.SX.sym(k) for k in names)
     c_x, c_z = wake_factors(t - t_o, y - y_o, params, CA, v=v)
-    margin = collision_margin(t - t_o, y - y_o, params, CA, v=v)
-    return ca.Function("pair", [t, y, v, t_o, y_o], [c_x, c_z, margin])
+    margin = collision_margin(t - t_o, y - y_o, params, CA, v=0.5 * (v + v_o))
+    return ca.Function("pair", [t, y, v, t_o, y_o, v_o], [c_x, c_z, margin])
 
 
 def _free_nodes(key: str, n: int, start: str) -> np.ndarray:
@@ -242,9 +252,14 @@ def build_agent_problem(
 
     q_parts, other_slices, offset = [], {}, 0
     for other in others:
-        q_parts += [ca.SX.sym(f"t_{other}_for_{name}", n), ca.SX.sym(f"y_{other}_for_{name}", n)]
-        other_slices[other] = (slice(offset, offset + n), slice(offset + n, offset + 2 * n))
-        offset += 2 * n
+        q_parts += [
+            ca.SX.sym(f"{key}_{other}_for_{name}", n) for key in OTHER_CAR_NODE_STATES
+        ]
+        other_slices[other] = tuple(
+            slice(offset + i * n, offset + (i + 1) * n)
+            for i in range(len(OTHER_CAR_NODE_STATES))
+        )
+        offset += len(OTHER_CAR_NODE_STATES) * n
     q = ca.vertcat(*q_parts) if q_parts else ca.SX(0, 1)
 
     inf = np.inf
@@ -302,8 +317,10 @@ def build_agent_problem(
     if others:
         pair = pair_function(pr).map(n)
         cx_all, cz_all = [], []
-        for t_sl, y_sl in other_slices.values():
-            cx_j, cz_j, margin_j = pair(t_nodes, y_nodes, v_nodes, q[t_sl].T, q[y_sl].T)
+        for t_sl, y_sl, v_sl in other_slices.values():
+            cx_j, cz_j, margin_j = pair(
+                t_nodes, y_nodes, v_nodes, q[t_sl].T, q[y_sl].T, q[v_sl].T
+            )
             cx_all.append(cx_j)
             cz_all.append(cz_j)
             margins.append(margin_j.T)

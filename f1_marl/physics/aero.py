@@ -20,30 +20,27 @@ paper's 2017-2021 wake, the ground-effect cars' wake) by a preset's ``[wake]`` t
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
 from f1_marl.physics.ops import NP
 from f1_marl.vehicle import VehicleParams
+from f1_marl.wake_curves import (  # the curve forms, written once below the physics
+    LateralCurve,
+    LongitudinalCurve,
+    lateral_reduction,
+    longitudinal_reduction,
+    smoothstep5,
+)
 
-
-class LongitudinalCurve(NamedTuple):
-    """Coefficients of a longitudinal wake curve (see module docstring)."""
-
-    t0: Any  # s or m, gate start (curve exactly 0 below)
-    t1: Any  # s or m, gate end
-    A: Any  # -
-    b: Any  # 1/s or 1/m
-    c: Any  # 1/s^2 or 1/m^2
-
-
-class LateralCurve(NamedTuple):
-    """Coefficients of a lateral wake curve (see module docstring)."""
-
-    w: Any  # -, weight of the first Gaussian
-    s1: Any  # -, width of the first Gaussian (in car widths)
-    s2: Any  # -, width of the second Gaussian (in car widths)
+__all__ = [
+    "LateralCurve",
+    "LongitudinalCurve",
+    "lateral_reduction",
+    "longitudinal_reduction",
+    "smoothstep5",
+]
 
 
 def wake_curve(p: Any, curve: str) -> LongitudinalCurve | LateralCurve:
@@ -51,25 +48,6 @@ def wake_curve(p: Any, curve: str) -> LongitudinalCurve | LateralCurve:
     "down_lat") of the car with parameters ``p`` (floats, or arrays for a batch)."""
     kind = LongitudinalCurve if curve.endswith("long") else LateralCurve
     return kind(*(getattr(p, f"wake_{curve}_{k}") for k in kind._fields))
-
-
-def smoothstep5(u: Any, ops: Any = NP) -> Any:
-    """Quintic smoothstep of u clamped to [0, 1]: 0 below, 1 above, C2 everywhere."""
-    u = ops.clamp(u, 0.0, 1.0)
-    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-
-
-def longitudinal_reduction(gap: Any, curve: LongitudinalCurve, ops: Any = NP) -> Any:
-    """Longitudinal wake factor [-] of the longitudinal gap (> 0: this car is behind), in
-    the unit of the curve's coefficients (s or m)."""
-    gate = smoothstep5((gap - curve.t0) / (curve.t1 - curve.t0), ops)
-    return gate * curve.A * ops.exp(-curve.b * gap - curve.c * gap * gap)
-
-
-def lateral_reduction(y_gap_rel: Any, curve: LateralCurve, ops: Any = NP) -> Any:
-    """Lateral wake factor [-] of the normalized lateral gap y_gap / w_car [-]."""
-    x2 = y_gap_rel * y_gap_rel
-    return curve.w * ops.exp(-x2 / curve.s1**2) + (1.0 - curve.w) * ops.exp(-x2 / curve.s2**2)
 
 
 def longitudinal_gap(t_gap: Any, p: Any, v: Any = None) -> Any:

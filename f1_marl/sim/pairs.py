@@ -40,9 +40,10 @@ def pair_wake(
     return sub.put(0.0, c_x), sub.put(0.0, c_z)
 
 
-def pair_collides(t_gap: Any, y_gap: Any, v: Any, p: Any, ops: Any) -> Any:
-    """Whether this car is inside the other's collision ellipse beyond the tolerance."""
-    return collision_margin(t_gap, y_gap, p, ops, v=v) < -p.tol_collision
+def pair_collides(t_gap: Any, y_gap: Any, v_pair: Any, p: Any, ops: Any) -> Any:
+    """Whether this car is inside the other's collision ellipse beyond the tolerance
+    (``v_pair`` [m/s]: the pair's mean speed, read by the ellipse's distance floor)."""
+    return collision_margin(t_gap, y_gap, p, ops, v=v_pair) < -p.tol_collision
 
 
 def lap_end(model: SimModel, node: Any, lap: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any]:

@@ -111,7 +111,9 @@ def collisions(model: SimModel, cars: Sequence[State], active: Sequence[bool]) -
                 if (
                     j != i
                     and active[j]
-                    and pair_collides(xi.t - cars[j].t, xi.y - cars[j].y, xi.v, p, MATHX)
+                    and pair_collides(
+                        xi.t - cars[j].t, xi.y - cars[j].y, 0.5 * (xi.v + cars[j].v), p, MATHX
+                    )
                 ):
                     hit[i] = True
                     break

@@ -163,13 +163,13 @@ def collisions(
     model: SimModel, t: np.ndarray, y: np.ndarray, v: np.ndarray, active: np.ndarray
 ) -> np.ndarray:
     """Cars (n_envs, n_cars) inside the collision ellipse of another racing car (beyond
-    the tolerance), from times t [s], offsets y [m] and speeds v [m/s] at a common node."""
+    the tolerance), from times t [s], offsets y [m] and speeds v [m/s] at a common node
+    (the ellipse's distance floor takes the pair's mean speed, as the solver's)."""
     if not model.collision or model.n_cars < 2:
         return np.zeros(t.shape, dtype=bool)
     t_gap, y_gap = _gaps(model, t, y)
-    hit = pair_collides(t_gap, y_gap, v[:, :, None], model.pairs, NPX) & of_others(
-        model, active
-    )
+    v_pair = 0.5 * (v[:, :, None] + of_others(model, v))  # the pair's mean speed
+    hit = pair_collides(t_gap, y_gap, v_pair, model.pairs, NPX) & of_others(model, active)
     return hit.any(axis=2) & active
 
 

@@ -31,10 +31,12 @@ File format (TOML; energies in J, times in s, like the scenario files)::
     gap = -0.5
 
 Override keys: the scenario fields ``track``, ``mesh_n``, ``mesh_refinement``, ``wake``,
-``collision``, ``start``; ``gap``; ``CAR.FIELD`` for a car's start (``t_init``, ``y_init``,
-``v_init``, ``phi_init``, the reset ranges ``*_range = [low, high]``), its ``preset`` or
-any vehicle parameter; and ``game``, ``leader``, ``car``. A case applies, in order: the scenario fields, each car's preset,
-``gap``, then the per-car fields (so ``B.t_init`` wins over ``gap``).
+``collision``, ``start``, ``model``; ``gap``; ``CAR.FIELD`` for a car's start (``t_init``,
+``y_init``, ``v_init``, ``phi_init``, the reset ranges ``*_range = [low, high]``), its
+``preset`` or any vehicle parameter (text fields such as ``wake_set`` as strings); and
+``game``, ``leader``, ``car``. A case applies, in order: the scenario fields, each car's
+preset, the ``model``, ``gap``, then the per-car fields (so ``B.t_init`` wins over
+``gap``).
 
 Neighbour starts (``neighbour_starts = true``, Nash and Stackelberg): two cases are
 neighbours when they differ in one grid field only, by one step of its list. After
@@ -84,7 +86,7 @@ from f1_marl.errors import F1MarlError, InvalidParameterError, SweepSpecError
 from f1_marl.fileio import SAFE_NAME, safe_name, why_not_a_file
 from f1_marl.games.registry import game_names
 from f1_marl.scenario import Scenario, load_scenario, scenario_to_dict
-from f1_marl.vehicle import load_vehicle
+from f1_marl.vehicle import CHOICE_FIELDS, load_vehicle
 
 try:  # Python >= 3.11
     import tomllib
@@ -92,7 +94,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 GAMES = game_names()
-SCENARIO_KEYS = ("track", "mesh_n", "mesh_refinement", "wake", "collision", "start")
+SCENARIO_KEYS = ("track", "mesh_n", "mesh_refinement", "wake", "collision", "start", "model")
 GAME_KEYS = ("game", "leader", "car")
 _SWEEP_KEYS = {
     "name",
@@ -278,7 +280,7 @@ def _check_value(key: str, value: Any, cars: tuple[str, ...], source: str, where
     elif key in ("leader", "car"):
         if value not in cars:
             bad = f"must be a car of the scenario {list(cars)}"
-    elif key in ("track", "start"):
+    elif key in ("track", "start", "model"):
         if not isinstance(value, str) or not value:
             bad = "must be a non-empty string"
     elif key in ("wake", "collision"):
@@ -303,6 +305,9 @@ def _check_value(key: str, value: Any, cars: tuple[str, ...], source: str, where
         elif fld.endswith("_range"):
             if not (isinstance(value, list) and len(value) == 2 and all(map(_is_number, value))):
                 bad = "must be a list [low, high] of finite numbers"
+        elif fld in CHOICE_FIELDS:
+            if not isinstance(value, str) or not value:
+                bad = "must be a non-empty string"
         elif not _is_number(value):
             bad = "must be a finite number"
     if bad:
@@ -314,7 +319,7 @@ def apply_overrides(scenario: Scenario, overrides: dict[str, Any], case: str = "
     docstring for the order). Errors name the case and the field."""
     where = f"case {case!r}: " if case else ""
     try:
-        changes = {k: v for k, v in overrides.items() if k in SCENARIO_KEYS}
+        changes = {k: v for k, v in overrides.items() if k in SCENARIO_KEYS and k != "model"}
         scenario = load_scenario(scenario, **changes) if changes else scenario
         per_car = [(k.partition(".")[0], k.partition(".")[2], v) for k, v in overrides.items()
                    if "." in k]
@@ -325,11 +330,15 @@ def apply_overrides(scenario: Scenario, overrides: dict[str, Any], case: str = "
                 scenario = scenario.replace(
                     cars=tuple(new if c.name == car else c for c in scenario.cars)
                 )
+        if "model" in overrides:  # after the presets, which it adjusts
+            scenario = load_scenario(scenario, model=overrides["model"])
         if "gap" in overrides:
             scenario = scenario.with_gap(float(overrides["gap"]))
         for car, fld, value in per_car:
             if fld.endswith("_range"):
                 scenario = scenario.with_car(car, **{fld: tuple(float(x) for x in value)})
+            elif fld in CHOICE_FIELDS:
+                scenario = scenario.with_car(car, **{fld: value})
             elif fld != "preset":
                 scenario = scenario.with_car(car, **{fld: float(value)})
     except F1MarlError as exc:
