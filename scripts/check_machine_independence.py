@@ -70,7 +70,8 @@ def solve_game(args: argparse.Namespace) -> dict:
     from f1_marl.games.options import GameOptions
     from f1_marl.scenario import load_scenario
 
-    scenario = load_scenario("default", track=args.track, mesh_n=args.n)
+    given = (("track", args.track), ("mesh_n", args.n), ("model", args.model), ("start", args.start))
+    scenario = load_scenario("default", **{k: v for k, v in given if v})
     t0 = time.perf_counter()
     sol = solve_nash(scenario, options=GameOptions(jobs=args.jobs))
     total = time.perf_counter() - t0
@@ -141,6 +142,8 @@ def main() -> None:
     parser.add_argument("--track", default=None)
     parser.add_argument("--n", type=int, default=None, help="mesh nodes (default: the track's)")
     parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--model", default=None, help="interaction model (default: preset)")
+    parser.add_argument("--start", default=None, help="start mode (default: the scenario's)")
     parser.add_argument("--seed", type=int, default=12)
     parser.add_argument("--stored", action="store_true", help="verify baselines/*.npz")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)

@@ -7,11 +7,19 @@ writes the table of ``baselines/README.md``.
 
     python scripts/make_baselines.py                 # about 5 minutes on 2 cores
     python scripts/make_baselines.py --readme-only   # the table from the stored files
+    python scripts/make_baselines.py --all           # and the three case studies
+
+``--all`` also runs the case studies' sweeps (``envs/studies/*.toml``, into
+``out/<study>/``, resumable: a rerun continues where it stopped) and writes
+``baselines/studies/<study>.json`` and ``docs/figures/<study>.png`` from them (hours on
+2 cores: the energy sweep is 11 Monza Nash games). ``--jobs`` sets the sweeps' processes.
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -22,8 +30,12 @@ from f1_marl.games.runner import baseline_name
 from f1_marl.games.taxonomy import GameCosts, classify
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import load_scenario
+from f1_marl.studies.assemble import STUDIES, build_study
 
-OUT = Path(__file__).resolve().parents[1] / "baselines"
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "baselines"
+#: The sweep each stored study is assembled from (case study 1 uses its own sweep).
+STUDY_SWEEPS = {name: ROOT / "envs" / "studies" / f"{name}.toml" for name in STUDIES}
 FILES = ("nash", "stackelberg_A_leads", "stackelberg_B_leads")
 
 
@@ -96,13 +108,33 @@ def write_readme() -> None:
     print("\n".join(lines))
 
 
+def run_studies(out: Path, jobs: int) -> None:
+    """Every case study: its sweep into ``out/<study>`` (the CLI, resumable), then the
+    stored results and figure from it."""
+    for name, spec in STUDY_SWEEPS.items():
+        folder = out / name
+        cmd = [sys.executable, "-m", "f1_marl.cli", "sweep", str(spec), "--out", str(folder),
+               "--jobs", str(jobs)]
+        print("$", " ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True)
+        json_out = OUT / "studies" / f"{name}.json"
+        figure = ROOT / "docs" / "figures" / f"{name}.png"
+        build_study(name, folder, json_out, figure)
+        print(f"wrote {json_out} and {figure}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--readme-only", action="store_true")
+    parser.add_argument("--all", action="store_true", help="also the three case studies")
+    parser.add_argument("--out", default=str(ROOT / "out"), help="the studies' sweep folders")
+    parser.add_argument("--jobs", type=int, default=2, help="the studies' sweep processes")
     args = parser.parse_args()
     if not args.readme_only:
         solve_and_save()
     write_readme()
+    if args.all:
+        run_studies(Path(args.out), args.jobs)
 
 
 if __name__ == "__main__":

@@ -160,7 +160,9 @@ def test_collision_floor_is_a_car_length_at_any_speed(v):
     L = GROUND.collision_length_min
     axis = ph.collision_time_axis(GROUND, v)
     assert axis >= max(GROUND.t_gap_min, L / v) - 1e-12
-    assert axis <= max(GROUND.t_gap_min, L / v) + ph.aero.COLLISION_FLOOR_EPS / 2 + 1e-12
+    assert axis <= max(GROUND.t_gap_min, L / v) + 5 * ph.aero.COLLISION_FLOOR_EPS / 32 + 1e-12
+    if L / v <= GROUND.t_gap_min - ph.aero.COLLISION_FLOOR_EPS:  # fast: exactly the paper's
+        assert axis == GROUND.t_gap_min
     assert ph.collision_margin(0.99 * L / v, 0.0, GROUND, v=v) < 0  # overlapping
     assert ph.collision_margin(axis, 0.0, GROUND, v=v) == pytest.approx(0.0, abs=1e-12)
     # the paper's ellipse is in time only

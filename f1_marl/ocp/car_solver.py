@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from f1_marl.errors import ScenarioError
 from f1_marl.ocp.guess import quasi_steady_guess
 from f1_marl.ocp.solution import CarSolution
 from f1_marl.ocp.solver import (
@@ -47,7 +48,6 @@ from f1_marl.ocp.transcription import (
     car_variables,
     pack_variables,
 )
-from f1_marl.errors import ScenarioError
 from f1_marl.physics.aero import collision_floor_on
 from f1_marl.scenario import Scenario, scenario_to_dict
 

@@ -117,8 +117,18 @@ def combine_reductions(reductions: Sequence[Any]) -> Any:
     return 1.0 - keep
 
 
-#: s, smoothing width of the collision ellipse's distance floor (see collision_margin)
+#: s, half-width of the blend of the collision ellipse's distance floor (see
+#: collision_time_axis): the floor is exactly off where L / v <= t_gap_min - this
 COLLISION_FLOOR_EPS = 0.005
+
+
+def smooth_ramp(x: Any, d: float, ops: Any = NP) -> Any:
+    """max(x, 0) made twice differentiable on [-d, d] and exact outside it: 0 for
+    x <= -d, x for x >= d, its slope the quintic smoothstep in between (the integral
+    of :func:`smoothstep5`), never below max(x, 0), at most 5 d / 32 above it (at x = 0)."""
+    w = ops.clamp((x + d) / (2.0 * d), 0.0, 1.0)
+    inside = 2.0 * d * w * w * w * w * (2.5 + w * (-3.0 + w))
+    return inside + ops.fmax(x - d, 0.0)
 
 
 def collision_floor_on(p: Any) -> bool:
@@ -127,10 +137,13 @@ def collision_floor_on(p: Any) -> bool:
 
 
 def collision_time_axis(p: Any, v: Any = None, ops: Any = NP) -> Any:
-    """Longitudinal semi-axis [s] of the collision ellipse of a car at speed v [m/s]:
-    t_gap_min, floored at the time collision_length_min / v the car needs to cover a car
-    length (when the floor is set, > 0) by a smooth maximum that exceeds the larger of
-    the two by at most COLLISION_FLOOR_EPS / 2 (twice differentiable for the NLP)."""
+    """Longitudinal semi-axis [s] of the collision ellipse at speed v [m/s] (the pair's
+    mean speed): t_gap_min, floored at the time collision_length_min / v a car takes to
+    cover a car length (when the floor is set, > 0). The two are joined by
+    :func:`smooth_ramp` (twice differentiable for the NLP): exactly t_gap_min where
+    L / v <= t_gap_min - COLLISION_FLOOR_EPS (above about 59 m/s for 5.6 m), exactly
+    L / v where L / v >= t_gap_min + COLLISION_FLOOR_EPS, at most 0.78 ms above the
+    larger of the two between."""
     length = p.collision_length_min
     if not collision_floor_on(p):
         return p.t_gap_min
@@ -139,8 +152,7 @@ def collision_time_axis(p: Any, v: Any = None, ops: Any = NP) -> Any:
             f"collision_length_min = {length} m needs this car's speed v [m/s] to give "
             "the collision ellipse's time axis"
         )
-    a, b = p.t_gap_min, length / v
-    return 0.5 * (a + b + ops.smooth_abs(a - b, COLLISION_FLOOR_EPS))
+    return p.t_gap_min + smooth_ramp(length / v - p.t_gap_min, COLLISION_FLOOR_EPS, ops)
 
 
 def collision_margin(
