@@ -257,3 +257,30 @@ def test_an_equilibrium_replays_under_every_setting(setting):
     replay = replay_solution(nash)
     assert replay["max_abs_lap_time_error_s"] < 1e-6, replay
     assert replay["consistent"], replay
+
+
+def test_a_sweep_file_runs_with_the_papers_model_by_set(tmp_path):
+    """``f1-marl sweep --set model=paper --set start=flying``: the same study, every case
+    on the paper's model and start (and a bad value named)."""
+    from f1_marl.cli import _parser
+    from f1_marl.errors import SweepSpecError
+    from f1_marl.sweep import load_sweep
+
+    spec_file = tmp_path / "s.toml"
+    spec_file.write_text(
+        '[sweep]\nname = "s"\nscenario = "default"\n[base]\nmesh_n = 40\n'
+        "[grid]\ngap = [0.3, 0.5]\n"
+    )
+    args = _parser().parse_args(
+        ["sweep", str(spec_file), "--out", str(tmp_path / "o"), "--set", "model=paper",
+         "--set", "start=flying"]
+    )
+    spec = load_sweep(args.spec, base=dict(args.set))
+    for case in spec.cases:
+        sc = case.build_scenario()
+        assert sc.model == "paper" and sc.start == "flying"
+        assert {c.params.wake_set for c in sc.cars} == {"paper"}
+    plain = load_sweep(spec_file)
+    assert {case.build_scenario().start for case in plain.cases} == {"common"}
+    with pytest.raises(SweepSpecError, match="model"):
+        load_sweep(spec_file, base={"model": "1950s"})

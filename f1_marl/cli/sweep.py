@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tomllib
 from typing import Any
 
 from f1_marl.cli.output import progress_printer
@@ -26,6 +27,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("--verbose", action="store_true", help="every solver progress line")
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
     sweep.add_argument("--json", action="store_true", help="end with one JSON line")
+    sweep.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=_base_override,
+        metavar="KEY=VALUE",
+        help="set a [base] override of the file (a TOML value; e.g. --set model=paper "
+        "--set start=flying); repeatable",
+    )
+
+
+def _base_override(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` with VALUE read as a TOML value (a bare word as a string)."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"wants KEY=VALUE, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()
+    return key, parsed
 
 
 def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
@@ -34,7 +57,7 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     say = progress_printer(args.quiet)
-    spec = load_sweep(args.spec, progress=say)
+    spec = load_sweep(args.spec, progress=say, base=dict(getattr(args, "set", []) or []))
     try:
         if args.engine == "ray":
             summary = run_sweep_ray(

@@ -548,9 +548,15 @@ def _grid_neighbours(at: dict[tuple[int, tuple[int, ...]], str]) -> dict[str, tu
     return out
 
 
-def load_sweep(path: str | Path, progress: Callable[[str], None] | None = None) -> SweepSpec:
+def load_sweep(
+    path: str | Path,
+    progress: Callable[[str], None] | None = None,
+    base: dict[str, Any] | None = None,
+) -> SweepSpec:
     """Read and validate a sweep file (errors name the file, table and field);
-    ``progress``: see :func:`parse_sweep`."""
+    ``progress``: see :func:`parse_sweep`; ``base``: overrides set in the file's
+    ``[base]`` table before it is read (``f1-marl sweep --set``: the same study with
+    the paper's model, say)."""
     path = Path(path)
     if path.is_dir():
         raise SweepSpecError(f"sweep file {path} is a directory, not a TOML file")
@@ -562,4 +568,9 @@ def load_sweep(path: str | Path, progress: Callable[[str], None] | None = None) 
         raise SweepSpecError(f"{path}: not valid TOML: {exc}") from None
     except OSError as exc:
         raise SweepSpecError(f"sweep file {path}: cannot be read ({exc.strerror or exc})") from None
+    if base:
+        table = data.setdefault("base", {})
+        if not isinstance(table, dict):
+            raise SweepSpecError(f"{path}: [base] must be a table")
+        table.update(base)
     return parse_sweep(data, str(path), path.parent.resolve(), progress)
