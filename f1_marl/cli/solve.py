@@ -95,10 +95,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "the same result as 1)",
     )
     solve.add_argument(
+        "--kkt",
+        action="store_true",
+        help="nash: always solve the KKT game, even when the start point is a fixed point "
+        "of the best responses that passes the verification and replays (by default that "
+        "fixed point is the result, without building the game NLP)",
+    )
+    solve.add_argument(
         "--start-fixed-point",
         action="store_true",
-        help="nash: return the start point, without the KKT solve, when it is a fixed point "
-        "of the best responses that passes the verification and replays",
+        help=argparse.SUPPRESS,  # the default since 2026-12-20 (--kkt turns it off)
     )
     solve.add_argument("--linear-solver", default=LINEAR_SOLVER, help="IPOPT linear solver")
     solve.add_argument(
@@ -139,6 +145,7 @@ def check_solve_arguments(parser: argparse.ArgumentParser, args: argparse.Namesp
         "--eps": (args.eps, ("nash", "stackelberg", "refined")),
         "--jobs": (args.jobs, ("nash", "stackelberg", "refined", "ibr")),
         "--start-fixed-point": (args.start_fixed_point or None, ("nash",)),
+        "--kkt": (args.kkt or None, ("nash",)),
     }
     for option, (value, games) in only.items():
         if value is not None and args.game not in games:
@@ -328,7 +335,7 @@ def _solve_into(args: argparse.Namespace, scenario: Scenario, out: Path) -> dict
             game_solver_options(linear_solver=args.linear_solver), args.ipopt, args.max_iter
         ),
         jobs=args.jobs or os.cpu_count() or 1,
-        start_fixed_point=args.start_fixed_point,
+        start_fixed_point=not args.kkt,
     )
     if args.eps:
         game_opts = replace(game_opts, eps_schedule=tuple(args.eps))

@@ -36,8 +36,12 @@ class GameOptions:
     jobs: int = 1  # processes for the starts of every best response (same results)
     # Nash: when the start point is a fixed point of the best responses, verify it first
     # and, verified and replaying, return it without the KKT solve (status
-    # best_response_fixed_point). Off by default: the result is then IBR's, not KKT's.
-    start_fixed_point: bool = False
+    # best_response_fixed_point; the game NLP is then not built). On by default: a
+    # fixed point of every car's best response passing the verification's own test is
+    # an equilibrium, and on the compact track at its default mesh (N = 430) the KKT
+    # solve from such a fixed point ran into its 1000-iteration limit (538 s,
+    # docs/games.md "The fixed point as the result").
+    start_fixed_point: bool = True
     repair_responses: int = 6  # best responses a repair computes before the KKT re-solve, at most
     # Mesh continuation (f1_marl.games.continuation): the game first solved on a mesh of
     # this many nodes, its equilibrium the start of the solve on the scenario's mesh

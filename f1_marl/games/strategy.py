@@ -63,7 +63,6 @@ POLISH_TOL_S = 1e-6
 def fixed_point_solution(
     kind: str,
     scenario: Scenario,
-    game: GameNLP,
     cars: dict[str, CarSolution],
     solvers: ResponseSolvers,
     options: GameOptions,
@@ -91,12 +90,12 @@ def fixed_point_solution(
         cars=polished.cars,
         converged=True,
         status=FIXED_POINT,
-        stats={"status": FIXED_POINT, "n_var": game.nlp.n_var, "n_con": game.nlp.n_con},
+        stats={"status": FIXED_POINT},
         meta={
             **meta,
             "stages": [],
             "leaders": [],
-            "followers": list(game.followers),
+            "followers": list(scenario.car_names),
             "polish": {"status": polished.status, "sweeps": polished.stats["sweeps"]},
         },
     )
@@ -196,11 +195,11 @@ def solve_kkt_game(
         else:
             start, meta["start"], _ = start_point()
     start_s = time.perf_counter() - t0
-    if not built:
-        build()
-    game = built[0]
     bound = np.inf if leader_bound is None else float(leader_bound)
-    judged = set(game.followers)  # the cars whose best-response gain must vanish
+    # the cars whose best-response gain must vanish (a Stackelberg leader's need not)
+    judged = set(followers if followers is not None else (
+        c for c in scenario.car_names if c not in leaders
+    ))
     attempts = []
     fixed: dict[str, CarSolution] | None = None  # the last repair's fixed point (Nash)
 
@@ -208,9 +207,7 @@ def solve_kkt_game(
         """The fixed point ``cars`` as a solution if it passes the verification and
         replays consistently in the environment (the attempt recorded either way),
         else None."""
-        candidate = fixed_point_solution(
-            kind, scenario, game, cars, solvers, options, meta, progress
-        )
+        candidate = fixed_point_solution(kind, scenario, cars, solvers, options, meta, progress)
         attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
         if not judge_verification(candidate, options.exploit_tol):
             return None
@@ -232,7 +229,7 @@ def solve_kkt_game(
     if (
         options.start_fixed_point
         and options.verify
-        and not game.leaders
+        and not leaders
         and meta.get("start", {}).get("ibr_status") == "fixed_point"
     ):
         # The start is already a fixed point of every car's best responses: verified
@@ -242,6 +239,9 @@ def solve_kkt_game(
         if progress:
             progress("the start point is a fixed point of the best responses: verifying it")
         solution = verified_fixed_point(start)
+    if solution is None and not built:
+        build()  # the game NLP only when a KKT solve is needed
+    game = built[0] if built else None
     for attempt in range(0 if solution is not None else repairs + 1):
         # A game with a leader keeps its cost (the summed laps, the leader's objective)
         # and its stages after a repair: without the cost its leader would not optimise.
@@ -318,8 +318,11 @@ def solve_kkt_game(
                 f"{label}: NOT verified, a car can gain more than "
                 f"{options.exploit_tol * 1e3:g} ms: " + format_gains(solution.meta["verification"])
             )
+    if game is not None:
+        solution.stats.setdefault("n_var", game.nlp.n_var)
+        solution.stats.setdefault("n_con", game.nlp.n_con)
     solution.stats.update(
-        build_s=game.build_s + solvers.build_s,
+        build_s=(game.build_s if game is not None else 0.0) + solvers.build_s,
         start_s=start_s,
         total_s=time.perf_counter() - t0,
         iterations=sum(s["iterations"] for a in attempts for s in a["stages"]),
