@@ -284,3 +284,13 @@ def test_a_sweep_file_runs_with_the_papers_model_by_set(tmp_path):
     assert {case.build_scenario().start for case in plain.cases} == {"common"}
     with pytest.raises(SweepSpecError, match="model"):
         load_sweep(spec_file, base={"model": "1950s"})
+
+
+def test_a_fixed_start_inside_the_collision_ellipse_is_refused():
+    from f1_marl.ocp.car_solver import CarSolver
+
+    sc = load_scenario("default", mesh_n=40).with_car("B", t_init=0.05)
+    with pytest.raises(ScenarioError, match="start inside each other's collision ellipse"):
+        CarSolver(sc, "B", others=["A"])
+    # side by side, a car width apart: clear
+    CarSolver(sc.with_car("B", y_init=2.5), "B", others=["A"])

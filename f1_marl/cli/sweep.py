@@ -34,7 +34,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=_base_override,
         metavar="KEY=VALUE",
         help="set a [base] override of the file (a TOML value; e.g. --set model=paper "
-        "--set start=flying); repeatable",
+        "--set start=flying), or with grid.KEY a grid list (--set "
+        "'grid.B.dE_b_target=[0.0, -2.0e6]'); repeatable",
     )
 
 

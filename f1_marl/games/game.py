@@ -30,7 +30,12 @@ import numpy as np
 
 from f1_marl.games.ibr import position_order
 from f1_marl.games.response import Progress
-from f1_marl.ocp.car_solver import make_car_solution, nlp_start, start_values
+from f1_marl.ocp.car_solver import (
+    check_start_clear,
+    make_car_solution,
+    nlp_start,
+    start_values,
+)
 from f1_marl.ocp.kkt import KKTBlock, kkt_block
 from f1_marl.ocp.solution import CarSolution, Solution
 from f1_marl.ocp.solver import CompiledNlp, NlpResult, SolverOptions, compile_nlp, run_nlp
@@ -115,6 +120,7 @@ class GameNLP:
         self.leaders = tuple(n for n in names if n in leaders)
         self.followers = tuple(n for n in names if n in followers)
         self.options = options or SolverOptions()
+        check_start_clear(scenario)
         mesh = scenario.mesh()
         self.problems: dict[str, AgentProblem] = {
             n: build_agent_problem(

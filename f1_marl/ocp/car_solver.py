@@ -48,7 +48,7 @@ from f1_marl.ocp.transcription import (
     car_variables,
     pack_variables,
 )
-from f1_marl.physics.aero import collision_floor_on
+from f1_marl.physics.aero import collision_floor_on, collision_margin
 from f1_marl.scenario import Scenario, scenario_to_dict
 
 #: Fixed trajectories of other cars: name -> (t [s], y [m], v [m/s]) at the N nodes (v
@@ -127,6 +127,8 @@ class CarSolver:
         self.others = tuple(others)
         self.options = options or SolverOptions()
         self.mesh = scenario.mesh()
+        if self.others:
+            check_start_clear(scenario)
         self.problem: AgentProblem = build_agent_problem(
             self.mesh,
             spec.params,
@@ -394,6 +396,30 @@ def start_values(scenario: Scenario, car: str) -> dict[str, float]:
         first = scenario.cars[0]
         return {"v0": common_start_speed(scenario), "y0": spec.y_init, "phi0": first.phi_init}
     return {"v0": spec.v_init, "y0": spec.y_init, "phi0": spec.phi_init}
+
+
+def check_start_clear(scenario: Scenario) -> None:
+    """ScenarioError when two cars of a fixed or common start begin inside each other's
+    collision ellipse (their start times, offsets and speed are given, so the solver
+    cannot move them apart: the transcription drops that node's constant constraint)."""
+    if scenario.start == "flying" or not scenario.collision or len(scenario.cars) < 2:
+        return
+    values = {c.name: start_values(scenario, c.name) for c in scenario.cars}
+    for i, a in enumerate(scenario.cars):
+        for b in scenario.cars[i + 1 :]:
+            v_pair = 0.5 * (values[a.name]["v0"] + values[b.name]["v0"])
+            t_gap = a.t_init - b.t_init
+            y_gap = values[a.name]["y0"] - values[b.name]["y0"]
+            for p in (a.params, b.params):
+                margin = collision_margin(t_gap, y_gap, p, v=v_pair if v_pair > 0 else None)
+                if margin < -1e-9:
+                    raise ScenarioError(
+                        f"{scenario.source}: cars {a.name!r} and {b.name!r} start inside "
+                        f"each other's collision ellipse (time gap {t_gap:g} s, lateral gap "
+                        f"{y_gap:g} m at {v_pair:.3g} m/s; the ellipse needs "
+                        f"(t_gap/T)^2 + (y_gap/{p.y_gap_min:g} m)^2 >= 1): move one in "
+                        "t_init or y_init"
+                    )
 
 
 def resolve_start(scenario: Scenario) -> Scenario:

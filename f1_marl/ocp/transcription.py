@@ -368,8 +368,15 @@ def build_agent_problem(
     E_b_end = X[_ROW["E_b"], n - 1]
     add_g("battery_target", (E_b_end - par["E_b0"] - par["dE_b_target"]) / ENERGY_SCALE, 0.0, inf)
     if collision:
+        # A node whose margin does not depend on this car's variables (node 0 of a fixed
+        # or common start: both cars' t and y there are parameters) is no constraint of
+        # this car: it cannot change it, and in a KKT game its multiplier would be free.
+        # Whether the start itself is clear is checked on the values
+        # (f1_marl.ocp.car_solver.check_start_clear).
+        w_all = ca.vertcat(*w_parts)
         for other, margin in zip(others, margins, strict=True):
-            add_g(f"collision_{other}", margin, 0.0, inf)
+            depends = np.array(ca.which_depends(margin, w_all, 1, True), dtype=bool)
+            add_g(f"collision_{other}", margin[np.flatnonzero(depends).tolist()], 0.0, inf)
 
     return AgentProblem(
         name=name,

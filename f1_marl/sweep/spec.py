@@ -556,7 +556,7 @@ def load_sweep(
     """Read and validate a sweep file (errors name the file, table and field);
     ``progress``: see :func:`parse_sweep`; ``base``: overrides set in the file's
     ``[base]`` table before it is read (``f1-marl sweep --set``: the same study with
-    the paper's model, say)."""
+    the paper's model, say), or with a key ``grid.KEY`` the list of that grid field."""
     path = Path(path)
     if path.is_dir():
         raise SweepSpecError(f"sweep file {path} is a directory, not a TOML file")
@@ -568,9 +568,11 @@ def load_sweep(
         raise SweepSpecError(f"{path}: not valid TOML: {exc}") from None
     except OSError as exc:
         raise SweepSpecError(f"sweep file {path}: cannot be read ({exc.strerror or exc})") from None
-    if base:
-        table = data.setdefault("base", {})
+    for key, value in (base or {}).items():
+        # "grid.KEY" replaces a grid list (a subset of a study's cases), else [base]
+        name, field_ = ("grid", key[5:]) if key.startswith("grid.") else ("base", key)
+        table = data.setdefault(name, {})
         if not isinstance(table, dict):
-            raise SweepSpecError(f"{path}: [base] must be a table")
-        table.update(base)
+            raise SweepSpecError(f"{path}: [{name}] must be a table")
+        table[field_] = value
     return parse_sweep(data, str(path), path.parent.resolve(), progress)
