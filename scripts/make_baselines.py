@@ -97,7 +97,7 @@ def write_readme() -> None:
     lines += [
         "",
         "*exploitability*: the best lap gain of the car's best response to the other car's",
-        "strategy (`f1_marl.games.verify`, five starts); for a Stackelberg leader it need",
+        "strategy (`f1_marl.games.verify`, from the thorough starts); for a Stackelberg leader it need",
         "not vanish. Every leader is at or below its Nash lap (algorithm 1).",
         "",
         f"Taxonomy of the set (appendix B): **{taxonomy.case}**: {taxonomy.explanation}.",
