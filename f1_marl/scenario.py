@@ -445,7 +445,8 @@ def load_scenario(
     """A scenario by name (``envs/<name>.toml``) or path, with top-level fields changed.
 
     ``changes`` may hold Scenario fields (``track_name``, ``mesh_n``, ``wake``, ...); the
-    alias ``track`` is accepted for ``track_name``.
+    alias ``track`` is accepted for ``track_name``. Another track without a ``mesh_n``
+    takes the track's own mesh rule (the scenario's mesh size was chosen for its track).
     """
     if isinstance(name_or_path, Scenario):
         scenario = name_or_path
@@ -463,6 +464,13 @@ def load_scenario(
         scenario = _read_scenario_file(path.resolve())
     if "track" in changes:
         changes["track_name"] = changes.pop("track")
+    if (
+        "track_name" in changes
+        and changes["track_name"] != scenario.track_name
+        and "mesh_n" not in changes
+    ):
+        # a scenario's mesh size is chosen for its track: another track takes its own rule
+        changes["mesh_n"] = None
     if "mesh_n" in changes:
         n = changes["mesh_n"]
         if n is not None and (

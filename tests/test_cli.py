@@ -162,7 +162,7 @@ def test_replay_of_broken_files_is_one_clear_error(tmp_path, capsys):
         "truncated.npz": "damaged or truncated",
         "array.npy": "single numpy array",
         "missing.npz": "missing array(s) A/v",
-        "nan.npz": "array A/v holds 430 non-finite value(s)",
+        "nan.npz": "array A/v holds 300 non-finite value(s)",
         "notes.txt": "is a text file",
     }
     for name, why in cases.items():

@@ -27,6 +27,7 @@ from f1_marl.physics import (
     STATE_NAMES,
     Control,
     State,
+    envelope_cap,
     envelope_usage,
     propulsive_power,
     split_longitudinal_force,
@@ -327,8 +328,9 @@ def test_random_actions_keep_states_finite_and_within_their_limits(seed, scale, 
                 u = Control(**info["controls"])
                 x0 = State(**prev[a]["state"])
                 F = propulsive_power(u.P_f, u.P_k, u.P_brk, p) / x0.v
-                use = envelope_usage(x0.v, u.a_lat, *split_longitudinal_force(F, MATH), p)
-                assert max(use) <= (1 - info["wake"]["C_z"]) ** 2 + p.tol_envelope
+                c_z = info["wake"]["C_z"]
+                use = envelope_usage(x0.v, u.a_lat, *split_longitudinal_force(F, MATH), p, c_z)
+                assert max(use) <= envelope_cap(c_z, p) + p.tol_envelope
 
 
 def test_render_rgb_array_and_lazy_matplotlib() -> None:

@@ -71,7 +71,8 @@ def test_nash_against_nash_reproduces_the_solver_laps() -> None:
     assert result["winners"] == ["A"]
     b = result["cars"]["B"]
     assert b["wake_share"] > 0.5 and b["final_gap_s"] == pytest.approx(0.5 + nash["B"] - nash["A"])
-    assert b["energy"]["battery_change_MJ"] == pytest.approx(0.0, abs=1e-6)
+    # the battery target (charge-sustaining) is met; it is an inequality, E_b(S) >= E_b0
+    assert b["energy"]["battery_change_MJ"] >= -1e-6
 
 
 def test_metrics_of_scripted_drivers_with_reference(coarse) -> None:
@@ -130,7 +131,8 @@ def test_cli_evaluate_json_interface(capsys) -> None:
     for car in "AB":
         for key in ("finish_rate", "mean_lap_time_s", "wins", "collisions", "overtakes"):
             assert key in out["cars"][car]
-    assert math.isclose(out["cars"]["A"]["mean_lap_time_s"], 41.2542, abs_tol=1e-3)
+    nash = load_baseline("nash").lap_times()
+    assert math.isclose(out["cars"]["A"]["mean_lap_time_s"], nash["A"], abs_tol=1e-3)
 
 
 def test_cli_evaluate_bad_spec_is_a_clear_error(capsys) -> None:

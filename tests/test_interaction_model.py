@@ -294,3 +294,13 @@ def test_a_fixed_start_inside_the_collision_ellipse_is_refused():
         CarSolver(sc, "B", others=["A"])
     # side by side, a car width apart: clear
     CarSolver(sc.with_car("B", y_init=2.5), "B", others=["A"])
+
+
+def test_another_track_takes_its_own_mesh_rule():
+    """envs/default.toml's mesh size is the compact track's; a scenario moved to another
+    track without a mesh size takes that track's rule, with one the given size."""
+    default = load_scenario("default")
+    assert default.mesh_n == 300
+    assert load_scenario("default", track="oval").mesh_n is None
+    assert load_scenario("default", track="oval", mesh_n=120).mesh_n == 120
+    assert load_scenario(default, mesh_n=80).mesh_n == 80

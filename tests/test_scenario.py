@@ -38,9 +38,10 @@ def test_default_scenario():
     scenario = load_scenario()
     assert "default" in scenario_names()
     assert scenario.car_names == ("A", "B")
-    assert scenario.track_name == "compact" and scenario.mesh_n is None
+    assert scenario.track_name == "compact" and scenario.mesh_n == 300
     assert scenario.car("B").t_init == 0.5 and scenario.car("A").t_init == 0.0
-    assert scenario.mesh().n == 430  # the track's default rule
+    assert scenario.mesh().n == 300  # envs/default.toml (the track's rule gives 430)
+    assert scenario.start == "common" and scenario.model == "preset"
     with pytest.raises(ScenarioError, match="no car named 'C'"):
         scenario.car("C")
 

@@ -180,7 +180,7 @@ BROKEN = {
     "missing.npz": (_missing_array, r"incomplete solution: missing array\(s\) A/v"),
     "nan.npz": (_nan_array, r"array B/E_b holds 1 non-finite value\(s\) .*index 3: refused"),
     "inf.npz": (_inf_control, r"array A/P_f holds \d+ non-finite"),
-    "short.npz": (_short_array, r"array A/y has \d+ values, expected 430 \(the mesh's nodes\)"),
+    "short.npz": (_short_array, r"array A/y has \d+ values, expected 300 \(the mesh's nodes\)"),
     "badmeta.npz": (_bad_meta, r"__meta__ entry is not valid JSON"),
     "nocars.npz": (_meta_missing_field, r"metadata field 'cars' must be a list"),
     "badscenario.npz": (_bad_scenario, r"its scenario cannot be read: .*\bm\b"),
