@@ -16,6 +16,7 @@ from f1_marl.physics import (
     NP,
     Control,
     State,
+    envelope_cap,
     envelope_usage,
     propulsive_power,
     split_longitudinal_force,
@@ -49,10 +50,10 @@ def _project(x: State = X0, c_z: float = 0.0, **controls: float):
     return project_controls(x, u, DS, GAMMA, c_z, P, MATHX)
 
 
-def _usage(x: State, u: Control, p=P) -> tuple[float, float]:
+def _usage(x: State, u: Control, p=P, c_z=0.0) -> tuple[float, float]:
     F = propulsive_power(u.P_f, u.P_k, u.P_brk, p) / x.v
     ops = MATH if isinstance(F, float) else NP
-    return envelope_usage(x.v, u.a_lat, *split_longitudinal_force(F, ops), p)
+    return envelope_usage(x.v, u.a_lat, *split_longitudinal_force(F, ops), p, c_z)
 
 
 def _dt(x: State) -> float:
@@ -144,7 +145,7 @@ def test_k2es_budget_limits_the_harvest_and_the_counter() -> None:
 
 @pytest.mark.parametrize("c_z", [0.0, 0.3, 0.6])
 def test_friction_ellipse_with_the_wakes_downforce_loss(c_z: float) -> None:
-    cap = (1 - c_z) ** 2
+    cap = envelope_cap(c_z, P)  # 1: the loss is in the limits (grip_loss = "downforce")
     for controls in (
         {"P_f": P.P_f_max, "a_lat": 40.0},
         {"P_f": 0.0, "P_brk": 5e6},
@@ -153,7 +154,7 @@ def test_friction_ellipse_with_the_wakes_downforce_loss(c_z: float) -> None:
     ):
         out, viol, infeasible = _project(c_z=c_z, **controls)
         assert viol["envelope"] > 0 and not infeasible
-        use_acc, use_dec = _usage(X0, out)
+        use_acc, use_dec = _usage(X0, out, c_z=c_z)
         assert max(use_acc, use_dec) <= cap + 1e-9
 
 
@@ -186,8 +187,8 @@ def test_projection_is_idempotent_and_batched_agrees() -> None:
     c_z = rng.uniform(0, 0.6, n)
     out, viol, infeasible = project_controls(x, u, DS, GAMMA, c_z, MODEL.stacked, NPX)
     assert np.mean(infeasible) < 0.02  # only the corner cases of the module docstring
-    use_acc, use_dec = _usage(x, out, MODEL.stacked)
-    assert np.all(np.maximum(use_acc, use_dec) <= (1 - c_z) ** 2 + 1e-9)
+    use_acc, use_dec = _usage(x, out, MODEL.stacked, c_z)
+    assert np.all(np.maximum(use_acc, use_dec) <= envelope_cap(c_z, MODEL.stacked) + 1e-9)
     again, viol2, _ = project_controls(x, out, DS, GAMMA, c_z, MODEL.stacked, NPX)
     assert all(np.all(np.asarray(v) == 0.0) for v in viol2.values())
     np.testing.assert_array_equal(np.array(again), np.array(out))
@@ -238,7 +239,7 @@ def test_any_control_lands_within_every_limit(
     if not infeasible:
         assert -P.tol_E_b <= xn.E_b <= P.E_b_max + P.tol_E_b
         assert xn.E_K2ES <= P.E_K2ES_max + P.tol_E_K2ES
-        assert max(_usage(x, out)) <= (1 - c_z) ** 2 + P.tol_envelope
+        assert max(_usage(x, out, c_z=c_z)) <= envelope_cap(c_z, P) + P.tol_envelope
 
 
 def test_empty_battery_with_spent_k2es_budget_is_reported_infeasible() -> None:
@@ -277,9 +278,10 @@ def test_wake_acts_on_the_car_behind_only() -> None:
     st0 = _start(MODEL)
     (cx_a, cz_a), (cx_b, cz_b) = scalar.wake(MODEL, st0)
     assert cx_a == 0.0 and cz_a == 0.0
-    exp_x, exp_z = wake_factors(0.3, 0.2, SCENARIO.cars[1].params)
+    exp_x, exp_z = wake_factors(0.3, 0.2, SCENARIO.cars[1].params, v=60.0)
     assert cx_b == pytest.approx(float(exp_x)) and cz_b == pytest.approx(float(exp_z))
-    assert cx_b > 0.2 and cz_b > 0.3
+    # 0.3 s at 60 m/s is 18 m: the ground-effect wake's tow, and a small downforce loss
+    assert cx_b > 0.2 and 0.0 < cz_b < 0.1
     batch = initial_state(MODEL, 1, v=60.0, y=np.array([0.0, 0.2]), t=np.array([0.0, 0.3]))
     c_x, c_z = wake(MODEL, batch)
     np.testing.assert_allclose(c_x[0], [cx_a, cx_b], rtol=1e-12)

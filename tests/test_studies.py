@@ -190,23 +190,27 @@ def test_games_report_and_figures(study_dir, tmp_path):
 
 
 def test_stored_case_study_1_shows_the_papers_pattern():
-    """baselines/studies/trajectories.json (Nash on Catalunya, B 0.5 s behind, made by
-    scripts/case_studies.py): verified and replaying; B in line in the middle of the
-    straight (drag reduced, the paper's pattern); in the slow corner, where the paper's
-    B leaves A's line, ours is more than 1 s behind, where the wake's longitudinal
-    factors are small whichever line it takes (docs/case-studies.md says so)."""
+    """baselines/studies/trajectories.json (Nash on Catalunya, B 0.5 s behind, the final
+    defaults: common start, ground-effect wake; made by scripts/case_studies.py):
+    verified and replaying; B stays close behind all lap; in the middle of the straight
+    in line (drag reduced, the paper's pattern) with almost no downforce lost (the
+    ground-effect wake); in the slow corner it leaves A's line and gets its downforce
+    back, as the paper's B does (docs/case-studies.md)."""
     data = json.loads((ROOT / "baselines" / "studies" / "trajectories.json").read_text())
     assert data["track"] == "Catalunya" and data["not_converged"] == []
     assert all(e <= 1e-3 for e in data["exploitability_s"].values())
     assert data["replay_lap_error_s"] < 1e-3
+    assert data["lap_time_s"]["B"] < data["lap_time_s"]["A"]  # the tow pays
     rows = {r["kind"]: r for r in data["situations"]}
     assert set(rows) == {"slow corner", "straight", "high-speed corner"}
     slow, straight = rows["slow corner"], rows["straight"]
-    assert slow["t_gap_s"] > 1.0 and slow["drag_long"] < 0.1 and slow["down_long"] < 0.15
+    assert slow["t_gap_s"] < 0.5 and abs(slow["y_gap_m"]) > 1.0
+    assert slow["down_lat"] < 0.1 and slow["C_z_int"] < 0.01
     assert abs(straight["y_gap_m"]) < 0.25 and straight["C_x_int"] > 0.1
-    assert straight["drag_lat"] > 0.99 and straight["C_z_int"] > straight["C_x_int"]
+    assert straight["drag_lat"] > 0.99 and straight["C_z_int"] < 0.01
     for r in rows.values():
         assert r["C_x_int"] == pytest.approx(r["drag_long"] * r["drag_lat"])
+        assert r["t_gap_s"] < 0.6  # close behind everywhere
 
 
 def test_stored_case_study_2_is_mirrored_and_verified():
