@@ -24,7 +24,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("ground", ("errors", "fileio", "validation", "_arrays", "_paths", "colors",
                 "benchmarking")),
     ("track", ("track",)),
-    ("physics", ("physics", "vehicle", "presets")),
+    ("physics", ("wake_curves", "physics", "vehicle", "presets")),
     ("scenario", ("scenario", "checks")),
     ("sim/ocp", ("sim", "ocp", "plotting")),
     ("driving primitives", ("drivers.policies",)),
@@ -36,8 +36,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("cli", ("cli", "")),  # "": the package's __init__, the public facade
 ]
 
-#: Upward imports on purpose, each deferred inside a function: the learned drivers of
-#: the drivers' registry are read by the RL layer's model-folder reader.
+#: Upward imports on purpose (none since the drivers' model-folder loaders moved down).
 ALLOWED: set[tuple[str, str]] = set()
 
 
