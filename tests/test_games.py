@@ -308,7 +308,7 @@ def test_judge_verification_against_the_tolerance(nash):
     assert ok and sol.meta["verified"] is True and sol.status == nash.status
     ok, sol = judged(_report({"A": 0.0, "B": 0.0818}))  # the issue's 3-car case: 81.8 ms
     assert not ok and sol.meta["verified"] is False and sol.status == "not_verified"
-    assert sol.stats["status"] == "Solve_Succeeded"  # IPOPT's own status is kept
+    assert sol.stats["status"] == nash.stats["status"]  # the solver's own status is kept
     ok, _ = judged(_report({"A": 0.0, "B": None}))  # no converged response: not verified
     assert not ok
     leader = _report({"A": 0.5, "B": 0.0})
@@ -433,14 +433,19 @@ def test_ibr_arguments_are_checked_before_solving(scenario, changes, message):
         iterated_best_response(scenario, **changes)
 
 
-def test_repair_moves_one_car_and_reaches_a_verified_fixed_point(scenario, solvers):
+def test_repair_moves_one_car_and_reaches_a_verified_fixed_point():
     """The repair of issue 11: from a point that is no equilibrium (A's solo lap, B's
     slowest converged answer to it among single starts, a local optimum in a slower
     basin), the most exploitable car moves, the other answers, and the repair stops at
-    a fixed point that the verification's own test confirms."""
+    a fixed point that the verification's own test confirms. On the paper's model with
+    the flying start, where B's single-start answers land in several basins (with the
+    final defaults at N = 60 they do not: no weak answer to repair from)."""
     from f1_marl.games.repair import repaired_start
     from f1_marl.games.verify import verify_equilibrium
     from f1_marl.ocp.solution import Solution
+
+    scenario = load_scenario("default", mesh_n=N, model="paper", start="flying")
+    solvers = ResponseSolvers(scenario)
 
     solo = {c: solvers.solo(c) for c in scenario.car_names}
     answers = [
