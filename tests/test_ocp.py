@@ -197,7 +197,7 @@ def test_cars_of_one_build_share_the_compiled_nlp(scenario):
     assert shared.nlp is solver_a.nlp and own.nlp is not solver_a.nlp
     assert shared.build_s < own.build_s
     alone = solve_single(sc, "A").cars["A"]
-    others = {"A": (alone.state("t"), alone.state("y"))}
+    others = {"A": tuple(alone.state(k) for k in ("t", "y", "v"))}
     results = []
     for solver in (shared, own):
         sol, res = solver.solve(others=others, start=solver.start_from(alone, False))
@@ -216,7 +216,10 @@ def test_cars_of_one_build_share_the_compiled_nlp(scenario):
 
 def test_fixed_trajectories_must_be_finite(scenario):
     n = scenario.mesh().n
-    t, y = np.linspace(0.0, 40.0, n), np.zeros(n)
+    t, y, v = np.linspace(0.0, 40.0, n), np.zeros(n), np.full(n, 50.0)
     t[3] = np.nan
     with pytest.raises(ValueError, match="trajectory of 'A' holds NaN"):
-        best_response(scenario, "B", {"A": (t, y)})
+        best_response(scenario, "B", {"A": (t, y, v)})
+    # the collision floor reads the other car's speed: (t, y) alone is refused
+    with pytest.raises(ValueError, match=r"give 'A' as \(t, y, v\)"):
+        best_response(scenario, "B", {"A": (np.linspace(0.0, 40.0, n), y)})

@@ -59,7 +59,7 @@ def test_plot_solution_single_car(solo, tmp_path):
     (speed,) = axis_by_ylabel(fig, "speed [km/h]").get_lines()
     np.testing.assert_allclose(speed.get_xdata(), solo.s / 1e3)
     np.testing.assert_allclose(speed.get_ydata(), car.state("v") * 3.6)
-    assert "41." in speed.get_label()  # lap time in the legend
+    assert f"{car.lap_time:.3f} s" in speed.get_label()  # lap time in the legend
 
     energy = axis_by_ylabel(fig, "energy [MJ]")
     lines = {line.get_label(): line for line in energy.get_lines()}

@@ -33,7 +33,12 @@ from f1_marl.physics.deployment import (
 )
 from f1_marl.physics.powertrain import mguk_dc_power
 from f1_marl.scenario import load_scenario, on_preset
-from f1_marl.vehicle import NEW_FIELD_DEFAULTS, load_vehicle, vehicle_from_dict
+from f1_marl.vehicle import (
+    NEW_FIELD_DEFAULTS,
+    WAKE_CURVE_FIELDS,
+    load_vehicle,
+    vehicle_from_dict,
+)
 
 P26 = load_vehicle("f1-2026")
 P25 = load_vehicle("f1-2025")
@@ -79,12 +84,19 @@ def test_2025_problem_builds_nothing_new():
     assert f.n_in() == 8 and f.size1_out(1) == 5
     problem = build_agent_problem(load_scenario("default", mesh_n=60).mesh(), P25)
     assert "mguk_derating" not in [b.name for b in problem.g_blocks]
-    assert {k: getattr(P25, k) for k in NEW_FIELD_DEFAULTS} == NEW_FIELD_DEFAULTS
+    # the 2026 fields off; the interaction fields are the preset's (ground-effect)
+    interaction = {"grip_loss", "collision_length_min", "wake_set", "wake_gap",
+                   *WAKE_CURVE_FIELDS}
+    rules_2026 = {k: v for k, v in NEW_FIELD_DEFAULTS.items() if k not in interaction}
+    assert {k: getattr(P25, k) for k in rules_2026} == rules_2026
 
 
 def test_stored_params_without_the_new_fields_load_as_2025():
+    """A solution stored before the 2026 fields and the interaction fields existed
+    loads as the 2025 car with the paper's interaction model (its model then)."""
     old = {k: v for k, v in P25.as_dict().items() if k not in NEW_FIELD_DEFAULTS}
-    assert vehicle_from_dict(old, source="old solution") == P25
+    paper = P25.replace(wake_set="paper", grip_loss="envelope", collision_length_min=0.0)
+    assert vehicle_from_dict(old, source="old solution") == paper
 
 
 def test_mode_params_blend_the_coefficients():
@@ -279,7 +291,9 @@ def test_nash_of_two_2026_cars_converges_and_is_verified():
     assert nash.converged and nash.meta["verified"]
     assert all(e < 1e-3 for e in nash.meta["exploitability_s"].values())
     laps = nash.lap_times()
-    assert laps["B"] > laps["A"]  # B starts behind, in A's dirty air
+    # B starts behind at A's speed: in the ground-effect wake the tow outweighs its
+    # downforce loss
+    assert laps["B"] < laps["A"]
     for car in nash.cars.values():  # both on the 2026 limits
         assert car.state("E_K2ES")[-1] <= P26.E_K2ES_max + 10.0
         assert np.all(
@@ -407,8 +421,10 @@ def test_batched_and_parallel_envs_grant_the_same_override(gap_s, granted):
     from f1_marl.env.vec_env import F1VecEnv
 
     scenario = _fixed_start_2026(gap_s)
-    env = F1RacingEnv(scenario, track_limits="wall")
-    vec = F1VecEnv(scenario, 1, track_limits="wall")
+    # collisions penalized, not ending the race: at the common start's equal speeds and
+    # equal actions B, in A's tow, reaches A (a collision within 130 steps otherwise)
+    env = F1RacingEnv(scenario, track_limits="wall", collisions="penalize")
+    vec = F1VecEnv(scenario, 1, track_limits="wall", collisions="penalize")
     obs, _ = env.reset(seed=0)
     vobs = vec.reset()
     action = np.array([0.6, 1.0, -1.0, 0.0])  # normalized: part throttle, full MGU-K

@@ -108,8 +108,8 @@ def _trajectories(fixed: Solution | OtherTrajectories, names: list[str]) -> dict
             n: tuple(fixed.cars[n].state(k) for k in ("t", "y", "v")) for n in names
         }
     if not isinstance(fixed, Mapping):
-        raise TypeError("fixed must be a Solution or a mapping name -> (t, y)")
-    return {n: (np.asarray(fixed[n][0]), np.asarray(fixed[n][1])) for n in names}
+        raise TypeError("fixed must be a Solution or a mapping name -> (t, y[, v])")
+    return {n: tuple(np.asarray(a) for a in fixed[n]) for n in names}
 
 
 def _start(solver: CarSolver, guess, car: str, with_multipliers: bool = True) -> StartPoint | None:
