@@ -89,6 +89,10 @@ def test_all_resumes_after_a_torn_last_line(circuits, monkeypatch):
 
 def test_all_ctrl_c_stops_and_is_never_a_result(circuits, monkeypatch, capsys):
     bench = _load_bench_solver()
+    # Python's own handler to start from: in the full suite an earlier test left SIGINT
+    # ignored (SIG_IGN) in this process (seen in three full runs of 2026-12-20, not when
+    # this file runs alone); the test is that main() restores the handler it found
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
     def fake(track, args):
         if track == "Bbb":

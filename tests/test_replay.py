@@ -19,8 +19,15 @@ N = 120  # mesh nodes of the shared scenario fixture (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")
-def duel(scenario, solo):
-    return best_response(scenario, "B", solo)
+def duel():
+    """B's best response to A's solo lap, on the paper's model with the flying start:
+    B stays behind in A's wake all lap, so A's fixed lap feels no wake in the env either
+    (with the final defaults B's tow takes it past A, whose fixed solo lap then feels
+    B's wake in the env but not in the best response: not a replay test)."""
+    from f1_marl.scenario import load_scenario
+
+    paper = load_scenario("default", mesh_n=N, model="paper", start="flying")
+    return best_response(paper, "B", solve_single(paper))
 
 
 def _assert_consistent(result: dict) -> None:

@@ -276,9 +276,17 @@ def test_stored_selfplay_baseline_is_a_policy_spec(capsys) -> None:
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["policies"]["A"]["spec"] == f"ppo:{folder}"
     assert read_meta(folder)["steps"] > 1_000_000
-    for car in "AB":  # the stored pair finishes its evaluation races (docs/benchmarks.md)
-        assert out["cars"][car]["finish_rate"] == 1.0
-        assert 45.0 < out["cars"][car]["mean_lap_time_s"] < 60.0
+    # On the scenario it was trained on (the paper's interaction, flying start, N = 430,
+    # stored with the model) the pair finishes its races (docs/benchmarks.md); it was
+    # not retrained on the final defaults (README, "Measured").
+    from f1_marl.drivers.model_folders import read_scenario
+
+    trained_on = read_scenario(folder)
+    drivers = resolve_all({"A": f"ppo:{folder}", "B": f"ppo:{folder}"}, trained_on)
+    result = evaluate_drivers(drivers, trained_on, episodes=1, reference=False)
+    for car in "AB":
+        assert result["cars"][car]["finish_rate"] == 1.0
+        assert 45.0 < result["cars"][car]["mean_lap_time_s"] < 60.0
 
 
 def test_line_map_geometry_targets_reach_the_limits() -> None:
@@ -319,7 +327,7 @@ def test_line_map_holds_a_target_offset_in_closed_loop() -> None:
     half-width on that side (no overshoot past the limits) all along the first 600 m."""
     from f1_marl.rl.actions import LineLaw
 
-    scenario = load_scenario("default")
+    scenario = load_scenario("default", mesh_n=430)  # 120 steps: the first 600 m
     law = LineLaw.for_scenario(scenario)
     env = F1VecEnv(scenario, 2, seed=3)
     obs = env.reset()

@@ -605,7 +605,9 @@ B.dE_b_target = [0.0, -2.0e5]
     solution = Solution.load(tmp_path / "out" / records[hard]["solution"])
     assert solution.meta["start"]["neighbour"] == first
     assert solution.cars["B"].params.dE_b_target == -2.0e5  # the case's own parameters
-    assert solution.car("B").energy_summary()["dE_b"] == pytest.approx(-2.0e5, abs=1.0)
+    # the target is a bound, E_b(S) >= E_b0 + dE_b_target: met (the equilibrium may leave
+    # some energy unspent)
+    assert solution.car("B").energy_summary()["dE_b"] >= -2.0e5 - 1.0
     assert solution.stats["start_s"] > 0
     # a rerun finds every case finished
     again = run_sweep(spec, tmp_path / "out", jobs=1, progress=None,

@@ -1052,9 +1052,9 @@ def test_scenario_mesh_n_above_the_limit_names_file_and_field(tmp_path):
     ):
         load_scenario("default", mesh_n=10**7)
     text = (data_dir("envs") / "default.toml").read_text()
-    assert "mesh_n = 0" in text
+    assert "mesh_n = 300" in text
     path = tmp_path / "huge.toml"
-    path.write_text(text.replace("mesh_n = 0", "mesh_n = 10000000", 1))
+    path.write_text(text.replace("mesh_n = 300", "mesh_n = 10000000", 1))
     with pytest.raises(ScenarioError, match=r"huge.toml: \[scenario\]: field 'mesh_n' .*MAX_MESH"):
         load_scenario(path)
     assert load_scenario("default", mesh_n=limits.MAX_MESH_NODES).mesh_n == limits.MAX_MESH_NODES

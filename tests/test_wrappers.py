@@ -164,11 +164,11 @@ def test_vec_env_checks_its_seeds_options_and_start_ranges() -> None:
     venv.set_options({"start": {"A": {"v": 50.0}}})
     with pytest.raises(EnvArgumentError, match=r"takes no reset options.*\['start'\]"):
         venv.reset()
-    sc = load_scenario("default", **COARSE).with_car("B", phi_init=3.0)
+    sc = load_scenario("default", start="fixed", **COARSE).with_car("B", phi_init=3.0)
     with pytest.raises(EnvArgumentError, match=r"'phi' of agent 'B' is 3.0 rad.*scenario"):
         F1VecEnv(sc, n_races=1)
     with pytest.raises(EnvArgumentError, match=r"'v' of agent 'A' is 1000000.0 m/s.*scenario"):
-        parallel_env(scenario=sc.with_car("A", v_init=1e6)).reset(seed=0)
+        parallel_env(scenario=sc.with_car("B", phi_init=0.0).with_car("A", v_init=1e6)).reset(seed=0)
 
 
 def test_vec_env_checks_n_races() -> None:
