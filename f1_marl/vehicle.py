@@ -445,10 +445,7 @@ def expand_wake_overrides(overrides: Mapping[str, Any], source: str) -> dict[str
     name = out.get("wake_set")
     if name is not None and name != "custom":
         out = {**wake_set_fields(name, source=f"{source}: field 'wake_set'"), **out}
-    touched = [k for k in overrides if k in WAKE_CURVE_FIELDS or k == "wake_gap"]
-    if touched and "wake_set" not in overrides:
-        out["wake_set"] = "custom"
-    elif touched and name not in (None, "custom"):
+    if any(k in WAKE_CURVE_FIELDS or k == "wake_gap" for k in overrides):
         out["wake_set"] = "custom"
     return out
 
