@@ -412,8 +412,8 @@ class BatchedReplay:
 
 
 class BatchedPolicy:
-    """A learned or random driver as a batched opponent (normalized actions, starts
-    drawn from the scenario's ranges)."""
+    """A learned or random driver as a batched opponent (normalized actions, or the
+    policy's physical ones; starts drawn from the scenario's ranges)."""
 
     action_mode = "normalized"
     start = None
@@ -421,9 +421,10 @@ class BatchedPolicy:
     def __init__(self, driver: Driver, seed: int | None = None) -> None:
         self._policy = driver.policy
         self._rng = np.random.default_rng(seed)
+        self.action_mode = getattr(driver.policy, "action_mode", "normalized")
 
     def act(self, observations: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-        """Normalized actions (n_races, 4)."""
+        """Normalized actions (n_races, 4), or SI controls (n_races, 5)."""
         if isinstance(self._policy, RandomPolicy):
             return self._rng.uniform(-1.0, 1.0, size=(len(nodes), 4))
         return self._policy.predict_batch(observations)

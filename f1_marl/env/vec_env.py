@@ -24,6 +24,7 @@ from f1_marl.env.rules import (
     START_KEYS,
     Penalties,
     Rules,
+    check_choice,
     check_scenario_keywords,
     check_seed,
     check_start,
@@ -34,6 +35,7 @@ from f1_marl.env.rules import (
     start_speeds,
 )
 from f1_marl.env.spaces import (
+    ACTION_MODES,
     DEFAULT_PREVIEW_M,
     action_space,
     build_layout,
@@ -144,9 +146,11 @@ class F1VecEnv(VecEnv):
         tolerances: Tolerances | None = None,
         seed: int | None = None,
         opponents: Mapping[str, BatchedDriver] | None = None,
+        learner_mode: str = "normalized",
         **scenario_overrides: Any,
     ) -> None:
         n_races = check_n_races(n_races)
+        check_choice("learner_mode", learner_mode, ACTION_MODES)
         check_scenario_keywords(scenario_overrides)
         self.scenario = load_scenario(scenario, **scenario_overrides)
         self.rules = Rules.create(
@@ -178,10 +182,12 @@ class F1VecEnv(VecEnv):
         self._rng = np.random.default_rng(check_seed(seed))
         self._v_start = start_speeds(self.scenario)
         check_start(self.model, start_extremes(self.scenario, self.model, self._v_start))
+        self.learner_mode = learner_mode
+        first = self.model.vehicles[int(self._rows[0])] if len(self._rows) else None
         super().__init__(
             n_races * len(self.learners),
             observation_space(self.layout),
-            action_space("normalized", None),
+            action_space(learner_mode, first),
         )
         self._actions: np.ndarray | None = None
         self.state: SimState | None = None
@@ -247,7 +253,9 @@ class F1VecEnv(VecEnv):
 
     def advance(self, actions: Any) -> RacesStep:
         """One step of every race with the learners' normalized ``actions`` (num_envs, 4),
-        checked (real, finite), clipped to [-1, 1]; ended races are **not** restarted
+        checked (real, finite), clipped to [-1, 1] (with ``learner_mode="physical"``
+        their SI controls (num_envs, 5): P_f, P_k, P_brk, P_K2ES [W], a_lat [m/s^2],
+        projected onto the limits as any physical action); ended races are **not** restarted
         (:meth:`restart` does that; :meth:`step_wait` calls both, TorchRL's env
         :class:`~f1_marl.env.torchrl_env.F1TorchRLEnv` one per call)."""
         if self.state is None:
@@ -255,8 +263,11 @@ class F1VecEnv(VecEnv):
         m = self.model
         E, C, L = self.n_races, self.n_cars, len(self.learners)
         a = real_array(actions, f"actions of the F1VecEnv (cars {list(self.learners)})")
-        if a.shape != (E * L, 4):
-            raise EnvArgumentError(f"actions must have shape ({E * L}, 4), got {a.shape}")
+        width = 5 if self.learner_mode == "physical" else 4
+        if a.shape != (E * L, width):
+            raise EnvArgumentError(
+                f"{self.learner_mode} actions must have shape ({E * L}, {width}), got {a.shape}"
+            )
         if not np.isfinite(a).all():
             bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
             raise EnvArgumentError(
@@ -264,8 +275,13 @@ class F1VecEnv(VecEnv):
                 f"{self.learners[bad % L]!r}) is not finite: {a[bad].tolist()}"
             )
         st = self.state
+        physical: dict[int, np.ndarray] = {}
+        if width == 5:  # the learners' SI controls beside (dummy) normalized actions
+            physical = {int(i): a.reshape(E, L, 5)[:, j] for j, i in enumerate(self._rows)}
+            a = np.zeros((E * L, 4))
         if self._opponents:
-            a, physical = self._opponent_actions(a.reshape(E, L, 4), st.node)
+            a, more = self._opponent_actions(a.reshape(E, L, 4), st.node)
+            physical.update(more)
         a = np.ascontiguousarray(np.clip(a, -1.0, 1.0).reshape(E, C, 4).transpose(2, 0, 1))
         c_x, c_z = self._wake
         u = controls_from_normalized(
@@ -279,7 +295,7 @@ class F1VecEnv(VecEnv):
             m.stacked,
             NPX,
         )
-        if self._opponents and physical:
+        if physical:
             u = _put_columns(u, physical)
         racing = st.active
         st, rep = step(m, st, u, wake_now=(c_x, c_z), k2es_follows=True, override=self._override)

@@ -54,10 +54,11 @@ from f1_marl.env.spaces import DEFAULT_PREVIEW_M, OWN_FEATURES, ROOM_SCALE, T_GA
 from f1_marl.errors import F1MarlError
 from f1_marl.physics import centerline_speed, external_power, mguk_mech_power
 from f1_marl.physics.powertrain import fuel_and_brake_for, usable_gearbox_power
+from f1_marl.rl.plan_map import PlanReference, plan_actions, plan_settings, plan_solutions
 from f1_marl.sim.core import mguk_dc_from_normalized, normalized_from_fuel_and_brake
 
 #: the maps :class:`LineLaw` drives (registered with ``law=True``: raw observations needed)
-LAW_MAPS = ("line", "racing")
+LAW_MAPS = ("line", "racing", "plan")
 #: the ``"racing"`` map's residual ranges: speed goal v_ref (1 + 0.1 r), so that the
 #: learner can exceed the plan's margins (grip 0.9, braking 0.7) or back off; position
 #: goal y_ref + 2 m o, the reference's distance to the limits (its margin). Why 0.1:
@@ -100,8 +101,10 @@ class ActionMap:
     """One action map: ``size`` learner actions, turned into the env's normalized
     actions (n, 4) by ``convert(actions, obs, line)`` (actions clipped to [-1, 1];
     ``obs`` the rows' raw observations and ``line`` the :class:`LineLaw`, both given
-    when ``law``); ``settings()`` its constants saved with a model (meta.json under the
-    map's name, checked on loading), None if it has none; ``doc`` its docs line."""
+    when ``law``), or with ``physical`` into the env's SI controls (n, 5: the env then
+    built with ``learner_mode="physical"``, the policy's ``action_mode`` physical);
+    ``settings()`` its constants saved with a model (meta.json under the map's name,
+    checked on loading), None if it has none; ``doc`` its docs line."""
 
     name: str
     size: int
@@ -109,6 +112,7 @@ class ActionMap:
     doc: str
     law: bool = False
     settings: Callable[[], dict[str, float]] | None = None
+    physical: bool = False
 
 
 #: the action maps by name (see the module docstring)
@@ -135,6 +139,11 @@ def action_map(mapping: str) -> ActionMap:
 def action_size(mapping: str) -> int:
     """Number of learner actions of ``mapping``."""
     return action_map(mapping).size
+
+
+def env_action_mode(mapping: str) -> str:
+    """The env action mode ``mapping`` produces: ``"physical"`` or ``"normalized"``."""
+    return "physical" if action_map(mapping).physical else "normalized"
 
 
 def check_settings(mapping: str, saved: object, where: str) -> None:
@@ -234,6 +243,7 @@ class LineLaw:
     alpha: np.ndarray  # (3, rows or 1): alpha0, alpha1, alpha2
     reference: Reference | None = None
     n_others: int = 1
+    plan: PlanReference | None = None
 
     @classmethod
     def for_cars(
@@ -272,11 +282,15 @@ class LineLaw:
         learners: Sequence[str] | None = None,
         lookahead_m: float = LINE_LOOKAHEAD_M,
         mapping: str = "line",
+        plan_folder: str | None = None,
     ) -> LineLaw:
-        """The law of ``mapping`` (``"line"`` or ``"racing"``) for a batch whose rows
-        cycle over ``learners`` (default: every car of ``scenario``) as in
+        """The law of ``mapping`` (``"line"``, ``"racing"`` or ``"plan"``) for a batch
+        whose rows cycle over ``learners`` (default: every car of ``scenario``) as in
         :class:`F1VecEnv`; one row set for cars that share their constants, so that a
-        batch of any length works then (``"racing"`` needs that: one reference)."""
+        batch of any length works then (``"racing"`` and ``"plan"`` need that: one
+        vehicle). ``"plan"``: the learners' solo plans, read from ``plan_folder`` (a
+        model folder) where they are stored there, else solved or cached
+        (:func:`f1_marl.rl.plan_map.plan_solutions`)."""
         if mapping not in LAW_MAPS:
             raise ActionMapError(f"no line law for the action map {mapping!r}")
         mesh = scenario.mesh()
@@ -285,16 +299,65 @@ class LineLaw:
         key = [(p.phi_max, p.m, p.alpha0, p.alpha1, p.alpha2) for p in params]
         if len(set(key)) == 1:
             params = params[:1]
-        if mapping == "racing" and any(p != params[0] for p in params):
+        if mapping in ("racing", "plan") and any(p != params[0] for p in params):
             raise ActionMapError(
-                f"the 'racing' action map needs learners of one vehicle: {names} differ"
+                f"the {mapping!r} action map needs learners of one vehicle: {names} differ"
             )
         law = cls.for_cars(
             params, len(scenario.car_names), np.asarray(mesh.s), lookahead_m=lookahead_m
         )
         if mapping == "racing":
             law = replace(law, reference=Reference.for_car(scenario, names[0]))
+        if mapping == "plan":
+            plans = plan_solutions(scenario, names, plan_folder)
+            law = replace(law, plan=PlanReference.from_solutions(scenario, plans, names))
         return law
+
+    def plan_actions(self, actions: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The ``"plan"`` map's physical controls (n, 5) for residuals ``actions``
+        (n, 3) in [-1, 1] (speed, MGU-K, offset) and raw observations (n, size) of rows
+        that cycle over the law's learners (:mod:`f1_marl.rl.plan_map`)."""
+        plan = self.plan
+        if plan is None:
+            raise ActionMapError("the 'plan' action map needs a law with the cars' plans")
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[0] != actions.shape[0]:
+            raise ActionMapError(
+                f"the 'plan' action map needs one raw observation per action row: "
+                f"{actions.shape[0]} actions, observations of shape {obs.shape}"
+            )
+        n_learners = len(plan.cars)
+        if obs.shape[0] % n_learners:
+            raise ActionMapError(
+                f"{obs.shape[0]} rows do not cycle over the {n_learners} learners "
+                f"{list(plan.cars)} of the 'plan' law"
+            )
+        s = self.length_m * (1.0 - obs[:, 7])  # the node's s: lap_to_go = (S - s) / S
+        node = np.clip(np.searchsorted(self.s_nodes, s - 1e-3), 0, self.s_nodes.size - 1)
+        rows = np.arange(obs.shape[0]) % n_learners
+        return plan_actions(
+            plan,
+            actions,
+            rows,
+            node,
+            v=obs[:, 0] * V_SCALE,
+            y=plan.y_left[node] + obs[:, self.room_index + 1] * ROOM_SCALE,
+            phi=obs[:, 2] * self.phi_max[0],
+            c_z=obs[:, 10],
+            lookahead=self.lookahead_m[np.minimum(node, self.lookahead_m.size - 1)],
+            **self._gaps(obs, plan.params.w_car),
+        )
+
+    def _gaps(self, obs: np.ndarray, w_car: float) -> dict[str, np.ndarray]:
+        """Time gaps [s] and lateral gaps [m] (n, others) to the other cars from the
+        observations, NaN for a car no longer racing."""
+        base = len(OWN_FEATURES)
+        cols = base + 4 * np.arange(self.n_others)
+        racing = obs[:, cols + 3] > 0.5
+        return {
+            "t_gaps": np.where(racing, obs[:, cols] * T_GAP_SCALE, np.nan),
+            "y_gaps": np.where(racing, obs[:, cols + 1] * w_car, np.nan),
+        }
 
     def lateral(self, target: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """The env's lateral action (n,) for targets (n,) in [-1, 1] and raw
@@ -388,9 +451,10 @@ def to_env_actions(
     obs: np.ndarray | None = None,
     line: LineLaw | None = None,
 ) -> np.ndarray:
-    """The env's normalized actions (n, 4) for learner actions (n, action_size);
-    ``"line"`` and ``"racing"`` also need the rows' raw observations ``obs`` and the
-    ``line`` law (:meth:`LineLaw.for_scenario` of that map)."""
+    """The env's normalized actions (n, 4) for learner actions (n, action_size), or
+    its SI controls (n, 5) for a ``physical`` map (``"plan"``); the maps with a law
+    (``"line"``, ``"racing"``, ``"plan"``) also need the rows' raw observations ``obs``
+    and the ``line`` law (:meth:`LineLaw.for_scenario` of that map)."""
     a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
     entry = action_map(mapping)
     if entry.law and (obs is None or line is None):
@@ -432,6 +496,11 @@ def _racing_map(a: np.ndarray, obs: np.ndarray | None, line: LineLaw | None) -> 
     return out
 
 
+def _plan_map(a: np.ndarray, obs: np.ndarray | None, line: LineLaw | None) -> np.ndarray:
+    assert obs is not None and line is not None
+    return line.plan_actions(a, obs)
+
+
 for _entry in (
     ActionMap("env", 4, _env_map, "the env's own four actions (throttle, mguk, brake, lateral)"),
     ActionMap("pedal", 3, _pedal_map, "one pedal axis (throttle > 0, brake < 0), mguk, lateral"),
@@ -445,6 +514,15 @@ for _entry in (
         "speed, mguk and offset residuals around the scripted racing line",
         law=True,
         settings=racing_settings,
+    ),
+    ActionMap(
+        "plan",
+        3,
+        _plan_map,
+        "speed, mguk and offset residuals around the car's optimal solo plan, tracked",
+        law=True,
+        settings=plan_settings,
+        physical=True,
     ),
 ):
     register_action_map(_entry)

@@ -132,8 +132,11 @@ def read_config(folder: str | Path) -> TrainConfig:
 
 
 class LearnedPolicy:
-    """A saved model as a policy (normalized actions): ``predict_batch(obs)`` for many
+    """A saved model as a policy (normalized actions, or physical ones for a physical
+    action map such as ``"plan"``: ``action_mode``): ``predict_batch(obs)`` for many
     rows at once, ``policy(observation, info)`` for one car of the PettingZoo env.
+    ``car``: the car it drives (a ``"plan"`` model then drives that car's plan; by
+    default the rows cycle over the model's learners).
 
     Observations are normalized with the training statistics (``normalization.npz``)
     exactly as VecNormalize does; actions are the deterministic (mean) ones by default.
@@ -141,7 +144,13 @@ class LearnedPolicy:
 
     action_mode = "normalized"
 
-    def __init__(self, folder: str | Path, algo: str | None = None, deterministic: bool = True):
+    def __init__(
+        self,
+        folder: str | Path,
+        algo: str | None = None,
+        deterministic: bool = True,
+        car: str | None = None,
+    ):
         folder = Path(folder)
         if not folder.is_dir():
             raise ModelFolderError(f"{folder}: no such model folder")
@@ -166,12 +175,17 @@ class LearnedPolicy:
         entry = ACTION_MAPS.get(self.action_map)  # an unknown one fails on predicting
         if entry is not None:
             check_settings(entry.name, meta.get(entry.name), str(folder))
+        self.action_mode = "physical" if entry is not None and entry.physical else "normalized"
         if entry is not None and entry.law:
+            learners = meta.get("learners")
+            if self.action_map == "plan" and car is not None:
+                learners = [car]  # its rows are this car's: its own plan
             self.line = LineLaw.for_scenario(
                 read_scenario(folder),
-                meta.get("learners"),
+                learners,
                 float(meta.get("line_lookahead_m", LINE_LOOKAHEAD_M)),
                 mapping=self.action_map,
+                plan_folder=str(folder),
             )
             if self.line.phi_max.size > 1:  # rows of one car would cycle over the cars
                 raise ModelFolderError(
@@ -203,8 +217,10 @@ class LearnedPolicy:
         return to_env_actions(action, self.action_map, obs, self.line)
 
     def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        """The action of one car (4,) float32."""
-        return self.predict_batch(np.asarray(observation)[None, :])[0].astype(np.float32)
+        """The action of one car: normalized (4,) float32, or SI controls (5,) float64
+        for a physical map (``action_mode``)."""
+        action = self.predict_batch(np.asarray(observation)[None, :])[0]
+        return action if self.action_mode == "physical" else action.astype(np.float32)
 
 
 def load_model(folder: str | Path, algo: str, env: Any = None) -> Any:
@@ -251,7 +267,7 @@ def _plain(value: Any) -> Any:
 
 def _load_learned(algo: str, folder: Path, car: str) -> LearnedPolicy:
     """The loader of the policy kind ``algo`` (``ppo:PATH``, ``sac:PATH``)."""
-    return LearnedPolicy(folder, algo)
+    return LearnedPolicy(folder, algo, car=car)
 
 
 for _algo in ("ppo", "sac"):

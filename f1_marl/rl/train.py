@@ -43,10 +43,12 @@ from f1_marl.rl.actions import (
     LineLaw,
     MappedActions,
     action_map,
+    env_action_mode,
     to_env_actions,
 )
 from f1_marl.rl.config import ConfigError, TrainConfig, config_to_toml, load_config
 from f1_marl.rl.curves import plot_learning_curve
+from f1_marl.rl.plan_map import save_plans
 from f1_marl.rl.saved import (
     CONFIG_FILE,
     META_FILE,
@@ -81,6 +83,7 @@ def make_vec_env(
 ) -> F1VecEnv:
     """The batched env of the run: every car a learner row, or, with opponents, only
     the learner's cars as rows (the others driven inside the env)."""
+    kwargs.setdefault("learner_mode", env_action_mode(cfg.action_map))
     if cfg.opponents:
         drivers = batched_drivers(cfg.opponents, scenario)
         return F1VecEnv(scenario, n_races, seed=seed, opponents=drivers, **kwargs)
@@ -268,6 +271,8 @@ def _train(
     env_seed = cfg.seed + 1000 * state["segments"]
     timed = TimedVecEnv(make_vec_env(cfg, scenario, cfg.n_races, env_seed))
     line = line_law(cfg, scenario, timed.venv)
+    if cfg.action_map == "plan":  # the model folder keeps the plans it is trained on
+        save_plans(out, scenario, timed.venv.learners)
     monitored = MappedActions(VecMonitor(timed), cfg.action_map, line)
     if resume:
         venv = VecNormalize.load(str(ckpt / VECNORM_FILE), monitored)
