@@ -125,3 +125,30 @@ def test_residual_freedom_fades_before_the_limit(use) -> None:
     assert free.shape == use.shape and np.all((free >= 0.0) & (free <= 1.0))
     assert free[-1] == 0.0  # a lap's plan ends free: no residual carried over the line
     assert np.all(free[use >= 1.0] == 0.0)  # none where the plan uses the whole ellipse
+
+
+def test_an_opponent_that_retires_leaves_the_learners_racing(scenario) -> None:
+    """With opponents in the VecEnv, a learner's race goes on when an opponent stops (as
+    in the PettingZoo env): a replayed opponent cannot react to a learner off its
+    equilibrium line, and its retirement is not the learner's."""
+
+    class Wild:  # full lateral every step: off the track within a few steps
+        action_mode = "normalized"
+        start = None
+
+        def act(self, observations, nodes):
+            return np.tile([1.0, 0.0, -1.0, 1.0], (len(nodes), 1))
+
+    law = LineLaw.for_scenario(scenario, ["B"], mapping="plan")
+    env = F1VecEnv(scenario, 3, seed=4, opponents={"A": Wild()}, learner_mode="physical")
+    obs = env.reset()
+    a_out = None
+    for step in range(3 * N):
+        obs, _, dones, infos = env.step(to_env_actions(np.zeros((3, 3)), "plan", obs, law))
+        if a_out is None and not env.state.active[:, 0].all():
+            a_out = step
+            assert not dones.any()  # A left the race; B races on
+        if dones.all():
+            break
+    assert a_out is not None and a_out < N // 3
+    assert all(info["finished"] and info["retired"] is None for info in infos), infos

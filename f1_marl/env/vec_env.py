@@ -127,8 +127,11 @@ class F1VecEnv(VecEnv):
 
     ``opponents``: ``{car: BatchedDriver}`` drives those cars inside the env (their
     start state fixed when the driver gives one, e.g. a replayed solution's); the
-    rows are the other cars' (``learners``), with their rewards; a race still ends when
-    any car, learner or opponent, stops racing.
+    rows are the other cars' (``learners``), with their rewards; a race ends when a
+    learner stops racing, while an opponent that stops leaves the race and the learners
+    race on (a replayed opponent cannot react to a learner off its equilibrium line).
+    ``learner_mode``: the learners' actions, ``"normalized"`` (4) or ``"physical"`` (5
+    SI controls, for physical action maps such as ``"plan"``).
     """
 
     def __init__(
@@ -309,7 +312,10 @@ class F1VecEnv(VecEnv):
             st = retire(st, out)
         rewards = self._rewards(st, rep, racing, stopped)
         self._steps += 1
-        ended = rep.finished | stopped.any(axis=1)
+        # a stopped opponent leaves the race (as in the PettingZoo env); the learners
+        # race on: a replayed opponent cannot react, and its retirement is not theirs
+        ended = rep.finished | (stopped[:, self._rows].any(axis=1) if self._opponents
+                                else stopped.any(axis=1))
         if self.max_steps is not None:
             ended |= self._steps >= self.max_steps
         self._wake = wake(m, st)
