@@ -17,6 +17,7 @@ from f1_marl.distributed.rllib_train import load_rllib_config, train_rllib
 from f1_marl.drivers import exploit
 from f1_marl.drivers.policy_eval import evaluate_drivers
 from f1_marl.drivers.specs import policy_usage, resolve_all
+from f1_marl.drivers.video import check_video_path, record_race
 from f1_marl.rl.config import ConfigError, load_config
 from f1_marl.rl.saved import read_scenario
 from f1_marl.scenario import load_scenario
@@ -89,6 +90,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
             p.add_argument(
                 "--no-reference", action="store_true", help="skip the Nash / solo reference laps"
             )
+            p.add_argument("--video", metavar="FILE",
+                           help="render the first episode into FILE (.gif, or .mp4 with "
+                                "imageio-ffmpeg)")
         else:
             p.add_argument("--car", required=True, help="the car whose policy is exploited")
             p.add_argument("--method", choices=("nlp", "rl"), default="nlp")
@@ -170,6 +174,8 @@ def cmd_train(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``f1-marl evaluate --policy A=SPEC ...``; returns the evaluation."""
     say = progress_printer(args.quiet)
+    if args.video:
+        check_video_path(args.video)  # before any racing
     scenario, _, drivers = _drivers(args, say)
     result = evaluate_drivers(
         drivers,
@@ -190,6 +196,10 @@ def cmd_evaluate(args: argparse.Namespace) -> dict[str, Any]:
             f"{r['mean_lap_time_s']:.4f} s{ref}, wins {r['wins']}, collisions "
             f"{r['collisions']}, overtakes {r['overtakes']}, retired {r['retired'] or 'none'}"
         )
+    if args.video:
+        result["video"] = record_race(drivers, scenario, args.video, seed=args.seed)
+        say(f"wrote {result['video']['video']} ({result['video']['frames']} frames, "
+            f"episode seed {args.seed})")
     return result
 
 
