@@ -41,10 +41,17 @@ ROWS = (
     ("Stackelberg A leads (refined)", {"A": "refined:A", "B": "refined:A"}, None),
     ("scripted centerline pair", {"A": "centerline", "B": "centerline"}, None),
     ("scripted racing-line pair", {"A": "racingline", "B": "racingline"}, None),
-    ("PPO self-play", {"A": "ppo:baselines/ppo-selfplay", "B": "ppo:baselines/ppo-selfplay"}, None),
-    ("Nash A vs PPO B", {"A": "nash", "B": "ppo:baselines/ppo-vs-nash"}, None),
-    ("SAC single car A", {"A": "sac:baselines/sac-single"}, "baselines/sac-single"),
+    ("PPO self-play, plan map",
+     {"A": "ppo:baselines/ppo-plan-selfplay", "B": "ppo:baselines/ppo-plan-selfplay"}, None),
+    ("Nash A vs PPO B, plan map", {"A": "nash", "B": "ppo:baselines/ppo-plan-vs-nash"}, None),
+    ("PPO self-play, racing map (no plan given)",
+     {"A": "ppo:baselines/ppo-selfplay", "B": "ppo:baselines/ppo-selfplay"}, None),
+    ("SAC single car A, plan map", {"A": "sac:baselines/sac-single"}, "baselines/sac-single"),
 )
+#: the stored two-car models, each as car B behind every car A of CROSS_A
+TWO_CAR_MODELS = ("ppo:baselines/ppo-plan-selfplay", "ppo:baselines/ppo-plan-vs-nash",
+                  "ppo:baselines/ppo-selfplay")
+CROSS_A = ("nash", "racingline", "centerline", *TWO_CAR_MODELS)
 
 
 def _say(t0: float):
@@ -158,9 +165,51 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def cross_table(episodes: int, say) -> list[dict]:
+    """Every stored two-car model as car B behind every driver of CROSS_A as car A (the
+    open-loop ``nash`` replay cannot avoid a car, so it is an opponent only ahead):
+    B's finish rate and lap, seeds 100 .. (not the table's)."""
+    scenario = load_scenario("default")
+    out = []
+    for b in TWO_CAR_MODELS:
+        if not (ROOT / b.split(":", 1)[1] / "meta.json").is_file():
+            continue
+        for a in CROSS_A:
+            if a.startswith("ppo:") and not (ROOT / a.split(":", 1)[1] / "meta.json").is_file():
+                continue
+            drivers = resolve_all({"A": a, "B": b}, scenario, progress=say)
+            cars = evaluate_drivers(drivers, scenario, episodes=episodes, seed=100,
+                                    reference=False)["cars"]
+            out.append({"A": a, "B": b, "finish_B": cars["B"]["finish_rate"],
+                        "lap_B_s": cars["B"]["mean_lap_time_s"],
+                        "finish_A": cars["A"]["finish_rate"], "retired_B": cars["B"]["retired"]})
+            say(f"cross: A={a} B={b}: B {cars['B']['finish_rate']:.0%}, A "
+                f"{cars['A']['finish_rate']:.0%}")
+    return out
+
+
+def cross_markdown(rows: list[dict]) -> str:
+    """The cross-table as markdown: B's finish rate (and lap) per (A, B) pair."""
+    if not rows:
+        return ""
+    models = list(dict.fromkeys(r["B"] for r in rows))
+    opponents = list(dict.fromkeys(r["A"] for r in rows))
+    cell = {(r["A"], r["B"]): r for r in rows}
+    lines = ["| car A \\ car B | " + " | ".join(f"`{m}`" for m in models) + " |",
+             "|---|" + "---|" * len(models)]
+    for a in opponents:
+        cells = []
+        for m in models:
+            r = cell.get((a, m))
+            lap = "" if r is None or _missing(r["lap_B_s"]) else f", {r['lap_B_s']:.2f} s"
+            cells.append("-" if r is None else f"{r['finish_B']:.0%}{lap}")
+        lines.append(f"| `{a}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def figure(say) -> dict | None:
-    """The self-play pair raced from the Nash start, against the Nash replay."""
-    folder = BASE / "ppo-selfplay"
+    """The plan-map self-play pair raced from the Nash start, against the Nash replay."""
+    folder = BASE / "ppo-plan-selfplay"
     if not (folder / "meta.json").is_file():
         return None
     scenario = load_scenario("default")
@@ -171,7 +220,8 @@ def figure(say) -> dict | None:
     env = F1RacingEnv(scenario)
     runs = race_once(drivers, env, 0, starts=start_of(nash, ["A", "B"]))
     path = ROOT / "docs" / "figures" / "rl_selfplay_vs_nash.png"
-    segments = plot_against_solution(runs, nash, env.model.s, path, label="PPO self-play")
+    segments = plot_against_solution(runs, nash, env.model.s, path,
+                                     label="PPO self-play (plan map)")
     say(f"saved {path}")
     return {
         c: {"lap_s": r.lap_time_s, "retired": r.retired, "segments": segments[c]}
@@ -184,10 +234,16 @@ def readme_block(out: dict, argv: list[str]) -> str:
     rows = out["rows"]
     episodes = rows[0]["eval"]["episodes"] if rows else 0
     command = "python scripts/rl_baselines.py " + " ".join(argv)
+    cross = cross_markdown(out.get("cross", []))
+    cross_text = (
+        "\n\nEvery stored two-car model as car B behind each car A (finish rate of B and its "
+        "mean lap; 10 episodes from seed 100, not the table's):\n\n" + cross
+        if cross else ""
+    )
     return (
         f"Made {out['date']} UTC on the 2-core sandbox with `{command.strip()}` "
         f"({episodes} seeded episodes per row; numbers in `baselines/rl_table.json`).\n\n"
-        + table(rows)
+        + table(rows) + cross_text
     )
 
 
@@ -195,6 +251,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--rl-steps", type=int, default=300_000, help="per seed; 0: skip")
+    parser.add_argument("--cross-episodes", type=int, default=10,
+                        help="episodes per pair of the cross-table; 0: skip")
     parser.add_argument(
         "--readme-only", action="store_true", help="rewrite the README block from rl_table.json"
     )
@@ -213,6 +271,7 @@ def main() -> None:
             "date": time.strftime("%Y-%m-%d %H:%M"),
             "argv": sys.argv[1:],
             "rows": rows,
+            "cross": cross_table(args.cross_episodes, say) if args.cross_episodes else [],
             "figure": figure(say),
         }
         atomic_write_text(BASE / "rl_table.json", dumps_strict(out, indent=1))

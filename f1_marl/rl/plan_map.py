@@ -368,11 +368,26 @@ class PlanReference:
         The wake expected at each node of the preview is the larger of the loss felt
         now and the loss the same time gaps give at the plan's speed there (a distance
         wake grows as the speeds fall into a corner): the wake model's own
-        :func:`~f1_marl.physics.aero.wake_factors`. There the plan's speed is scaled to
-        the lateral grip left (sqrt(grip ratio / the plan's use of the lateral grip)),
-        and the cap at k+1 is the speed from which that speed is reached with the
+        :func:`~f1_marl.physics.aero.wake_factors`. Where the plan's forces no longer
+        fit the friction ellipses in that wake (with a PLAN_WAKE_GRIP_MARGIN), the
+        plan's speed is scaled by (fit / the plan's own fit in clean air)^(1/4) (forces
+        ~ v^2, ellipses quadratic in them), and the cap at k+1 is the speed from which that speed is reached with the
         plan's own loss of kinetic energy on the way, scaled by the braking grip
-        left."""
+        left. Rows with no car ahead and no wake felt get no cap (inf): the car ahead of
+        a pair skips the preview (the curves are exactly 0 below their gate, so such a
+        row would get none anyway; half the map's time)."""
+        cap = np.full(k.shape, np.inf)
+        behind = np.isfinite(t_gaps) & (t_gaps > 0.0)
+        rows = np.flatnonzero((c_z > 0.0) | behind.any(axis=1))
+        if rows.size:
+            cap[rows] = self._wake_cap(j[rows], k[rows], c_z[rows], t_gaps[rows], y_gaps[rows])
+        return cap
+
+    def _wake_cap(
+        self, j: np.ndarray, k: np.ndarray, c_z: np.ndarray, t_gaps: np.ndarray,
+        y_gaps: np.ndarray,
+    ) -> np.ndarray:
+        """:meth:`wake_speed_cap` of rows that may feel a wake."""
         n_nodes = self.s.size
         ahead = np.minimum(k[:, None] + 1 + np.arange(self.window)[None, :], n_nodes - 2)
         v_ahead = self.v[j[:, None], ahead]
