@@ -344,7 +344,6 @@ class LineLaw:
             y=plan.y_left[node] + obs[:, self.room_index + 1] * ROOM_SCALE,
             phi=obs[:, 2] * self.phi_max[0],
             c_z=obs[:, 10],
-            lookahead=self.lookahead_m[np.minimum(node, self.lookahead_m.size - 1)],
             **self._gaps(obs, plan.params.w_car),
         )
 

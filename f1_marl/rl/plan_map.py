@@ -1,29 +1,31 @@
 """The ``"plan"`` action map: bounded residuals around each car's optimal solo plan.
 
 The reference of a learner car is its solo optimum in the scenario (the OCP solution
-that the ``single`` spec replays: :func:`f1_marl.drivers.specs.replayed_solution`,
-solved once and cached). A tracker drives it, in the env's normalized actions:
+that the ``single`` spec replays, :func:`f1_marl.drivers.specs.replayed_solution`,
+solved once and cached; here for a car ``2 PLAN_EDGE_MARGIN_M`` wider, so that the plan
+keeps that margin to the track limits). A tracker drives it in the env's physical
+controls (``F1VecEnv(learner_mode="physical")``):
 
-* **feed-forward**: the plan's own controls of the interval at the car's node (fuel,
-  MGU-K, brake power, and the plan's path curvature as lateral acceleration), so that
-  a car exactly on its plan replays the plan;
-* **feedback** on the car's deviation from the plan: the speed goal at the next node
-  is reached by the propulsive power the deviation needs (``m v v_c dv / ds``, the
-  step's own dynamics, plus the change of the resistances with the speed), and the
-  lateral position by the critically damped spatial law of the scripted driver
-  (:func:`f1_marl.drivers.policies.line_feedback`) around the plan's heading;
-* **the wake**: where the car ahead takes downforce away, the plan's corner speeds are
-  lowered to the grip left (speed scaled by sqrt(grip ratio / the plan's use of the
-  lateral grip), applied ahead of the corner by removing the same kinetic energy from
-  the speed goal over ``PLAN_PREVIEW_M``), with the wake felt now taken for the
-  stretch ahead. Why: with the plan's corner speeds a car 0.2-0.5 s behind another
-  runs wide where it has less grip; a learner would first have to learn to brake
-  earlier in every corner before it could learn anything about the other car.
+* **feed-forward**: the plan's own tyre force and brake of the interval at the car's
+  node and its path curvature (as lateral acceleration at the car's speed), so that a
+  car exactly on its plan replays the plan;
+* **feedback**: the speed goal at the next node is reached by the force the deviation
+  needs in the step (``m v_c dv / ds``, plus the change of the resistances with the
+  speed); the line by state feedback on the simulator's own Euler step
+  (:func:`lateral_feedback`); the friction ellipses are shared line first;
+* **the wake**: where the car ahead takes grip away, the plan's corner speeds ahead are
+  lowered to the grip left and braked for in time (:meth:`PlanReference.wake_speed_cap`).
+  Why: with the plan's corner speeds a car 0.2-0.7 s behind another runs wide where it
+  has less grip; a learner would first have to learn to brake earlier in every corner
+  before it could learn anything about the other car.
 
 The learner's three residuals in [-1, 1]: speed (goal v_plan (1 + ``PLAN_SPEED_RANGE``
-r)), MGU-K (the plan's normalized MGU-K + ``PLAN_MGUK_RANGE`` r) and lateral offset
-(y_plan + ``PLAN_OFFSET_M`` r, within the limits). At zero residual one car alone
-laps as its plan does (tested); learning is about the interaction.
+r)), MGU-K (the plan's normalized MGU-K + ``PLAN_MGUK_RANGE`` r) and offset (a goal up
+to ``PLAN_OFFSET_M`` beside the plan, :func:`offset_goal`); the positive speed residual
+and the offset act only where the plan leaves grip and room to spare
+(:func:`residual_freedom`). At zero residual one car alone laps as its plan does, a
+pair finishes its races, and exploration noise keeps the cars on the track
+(``tests/test_plan_map.py``); learning is about the interaction.
 """
 
 from __future__ import annotations
@@ -35,7 +37,6 @@ from typing import Any
 
 import numpy as np
 
-from f1_marl.drivers.policies import line_feedback
 from f1_marl.drivers.specs import replayed_solution
 from f1_marl.errors import F1MarlError
 from f1_marl.ocp.car_solver import resolve_start
@@ -259,11 +260,12 @@ class PlanReference:
     [m/s^2] and longitudinal tyre forces ``F_acc`` >= 0, ``F_dec`` <= 0 [N] (the
     simulator's split of the net force) and its use of the friction ellipses ``use``
     [-] (the larger left-hand side, 1 at the limit), and the weight of the positive
-    speed and the offset residuals ``freedom`` [-] (:func:`residual_freedom`). Shared: the cars' ``params``, their limits ``y_min``/``y_max`` [m]
+    speed and the offset residuals ``freedom`` [-] (:func:`residual_freedom`).
+    Shared: the cars' ``params``, their limits ``y_min``/``y_max`` [m]
     (N,), the mesh ``ds`` [m], curvature ``gamma`` [1/m], slope ``theta`` [rad] per
     interval, the car's own left limit ``y_left`` [m] (N,; what the observations' room
-    is measured from), nodes ``s`` [m], the preview window in nodes ``window``, the gearbox cap
-    ``pg_peak`` [W] and the learners' names ``cars``."""
+    is measured from), nodes ``s`` [m], the preview window in nodes ``window``, the
+    gearbox cap ``pg_peak`` [W] and the learners' names ``cars``."""
 
     cars: tuple[str, ...]
     v: np.ndarray
@@ -299,12 +301,15 @@ class PlanReference:
         mesh = scenario.mesh()
         params = [scenario.car(c).params for c in cars]
         if any(p != params[0] for p in params):
-            raise PlanMapError(f"the 'plan' action map needs learners of one vehicle: {list(cars)} differ")
+            raise PlanMapError(
+                f"the 'plan' action map needs learners of one vehicle: {list(cars)} differ"
+            )
         p = params[0]
         gamma = np.asarray(mesh.curvature, dtype=np.float64)
         lim_lo, lim_hi = mesh.y_bounds(p.w_car + 2.0 * PLAN_EDGE_MARGIN_M)  # the plans' limits
         rows: dict[str, list[np.ndarray]] = {k: [] for k in (
-            "v", "y", "phi", "P_f", "P_k", "P_brk", "turn", "mguk", "a_lat", "F_acc", "F_dec", "use", "freedom")}
+            "v", "y", "phi", "P_f", "P_k", "P_brk", "turn", "mguk", "a_lat", "F_acc", "F_dec",
+            "use", "freedom")}
         for car, plan in zip(cars, plans, strict=True):
             sol = plan.car(car)
             if sol.states.shape[1] != mesh.s.size:
@@ -371,11 +376,11 @@ class PlanReference:
         :func:`~f1_marl.physics.aero.wake_factors`. Where the plan's forces no longer
         fit the friction ellipses in that wake (with a PLAN_WAKE_GRIP_MARGIN), the
         plan's speed is scaled by (fit / the plan's own fit in clean air)^(1/4) (forces
-        ~ v^2, ellipses quadratic in them), and the cap at k+1 is the speed from which that speed is reached with the
-        plan's own loss of kinetic energy on the way, scaled by the braking grip
-        left. Rows with no car ahead and no wake felt get no cap (inf): the car ahead of
-        a pair skips the preview (the curves are exactly 0 below their gate, so such a
-        row would get none anyway; half the map's time)."""
+        ~ v^2, ellipses quadratic in them), and the cap at k+1 is the speed from which
+        that speed is reached with the plan's own loss of kinetic energy on the way,
+        scaled by the braking grip left. Rows with no car ahead and no wake felt get no cap
+        (inf): the car ahead of a pair skips the preview (the curves are exactly 0 below
+        their gate, so such a row would get none anyway; half the map's time)."""
         cap = np.full(k.shape, np.inf)
         behind = np.isfinite(t_gaps) & (t_gaps > 0.0)
         rows = np.flatnonzero((c_z > 0.0) | behind.any(axis=1))
@@ -432,20 +437,18 @@ def plan_actions(
     y: np.ndarray,
     phi: np.ndarray,
     c_z: np.ndarray,
-    lookahead: np.ndarray,
     t_gaps: np.ndarray,
     y_gaps: np.ndarray,
 ) -> np.ndarray:
     """The env's physical controls (n, 5: P_f, P_k, P_brk, P_K2ES [W], a_lat [m/s^2])
     of the ``"plan"`` map for ``residuals`` (n, 3) in [-1, 1] of rows whose learner
     index is ``rows`` (n,), at mesh node ``node``, speed ``v`` [m/s], offset ``y`` [m],
-    heading ``phi`` [rad], wake loss ``c_z`` [-], lateral preview distance
-    ``lookahead`` [m], time and lateral gaps to the other cars ``t_gaps`` [s],
-    ``y_gaps`` [m] (n, others; NaN where one is not racing; see the module docstring). Physical, not normalized: the
-    normalized lateral action spans the grip around the centerline's own lateral
-    acceleration, and where the line crosses a tight corner's centerline (11 of the
-    compact track's 299 intervals at N = 300) the plan's lateral acceleration lies
-    outside that span."""
+    heading ``phi`` [rad], wake loss ``c_z`` [-], time and lateral gaps to the other
+    cars ``t_gaps`` [s], ``y_gaps`` [m] (n, others; NaN where one is not racing; see
+    the module docstring). Physical, not normalized: the normalized lateral action spans the
+    grip around the centerline's own lateral acceleration, and where the line crosses a
+    tight corner's centerline (11 of the compact track's 299 intervals at N = 300) the
+    plan's lateral acceleration lies outside that span."""
     p = plan.params
     j, k = rows, np.minimum(node, plan.ds.size - 1)
     k1 = np.minimum(k + 1, plan.s.size - 1)
