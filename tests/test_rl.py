@@ -4,6 +4,7 @@ mesh, a few thousand steps: seconds)."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -27,7 +28,7 @@ from f1_marl.rl.config import (  # noqa: E402
 )
 from f1_marl.rl.exploit import approximate_exploitability  # noqa: E402
 from f1_marl.rl.saved import LearnedPolicy, load_model, read_meta  # noqa: E402
-from f1_marl.rl.train import CHECKPOINT, train  # noqa: E402
+from f1_marl.rl.train import CHECKPOINT, eval_score, train  # noqa: E402
 from f1_marl.scenario import load_scenario  # noqa: E402
 
 TINY = {"n_steps": 32, "batch_size": 128, "n_epochs": 1, "net_arch": [16, 16]}
@@ -105,6 +106,32 @@ def test_training_writes_a_complete_model_folder(trained) -> None:
     rows = (out / "eval.csv").read_text().strip().splitlines()
     assert rows[0].startswith("steps,wall_s,clean_rate,lead_time_s") and len(rows) >= 3
     assert 0.0 < summary["sim_share"] < 1.0
+
+
+def test_best_folder_holds_the_best_evaluation(trained) -> None:
+    out, _ = trained
+    best = read_meta(out / "best")
+    rows = (out / "eval.csv").read_text().strip().splitlines()[1:]
+    scores = []
+    for row in rows:
+        v = row.split(",")
+        steps, rates, times = int(v[0]), [float(v[4]), float(v[6])], [float(v[5]), float(v[7])]
+        scores.append((min(rates), -sum(times) if all(map(math.isfinite, times)) else -math.inf,
+                       steps))
+    top = max(scores, key=lambda t: (t[0], t[1]))
+    first = next(t for t in scores if (t[0], t[1]) == (top[0], top[1]))
+    assert best["steps"] == first[2]
+    assert (out / "best" / "model.zip").is_file()
+    load_model(out / "best", "ppo")
+
+
+def test_eval_score_orders_finishing_first() -> None:
+    fast_crash = {"cars": {"A": {"finish_rate": 0.5, "mean_race_time_s": 40.0}}}
+    slow_all = {"cars": {"A": {"finish_rate": 1.0, "mean_race_time_s": 45.0}}}
+    faster_all = {"cars": {"A": {"finish_rate": 1.0, "mean_race_time_s": 44.0}}}
+    none = {"cars": {"A": {"finish_rate": 0.0, "mean_race_time_s": math.nan}}}
+    ranked = sorted([fast_crash, slow_all, none, faster_all], key=lambda r: eval_score(r, ["A"]))
+    assert ranked == [none, fast_crash, slow_all, faster_all]
 
 
 def test_reloaded_model_gives_the_same_actions(trained) -> None:

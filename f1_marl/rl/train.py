@@ -6,7 +6,11 @@ state; every ``checkpoint_every`` steps, at the end and on Ctrl-C), ``eval.csv``
 row per deterministic evaluation: steps, wall time, clean-finish rate, the lead car's
 race time, per car finish rate and race time), ``progress.csv`` (SB3's training log;
 TensorBoard files too when ``tensorboard`` is installed), ``learning_curve.png`` and,
-at the end, the model folder itself (:mod:`f1_marl.rl.saved`). ``resume=True``
+at the end, the model folder itself (:mod:`f1_marl.rl.saved`). With evaluations on,
+``best/`` is a model folder of the same form holding the model of the best evaluation
+so far (every learner's finish rate first, then the learners' summed race time): PPO's
+later updates may make a policy worse, and the best evaluated one is the one worth
+keeping. ``resume=True``
 continues from ``checkpoint/``: same model, optimizer, normalization statistics, step
 count and wall-time budget.
 """
@@ -66,6 +70,7 @@ from f1_marl.scenario import Scenario, load_scenario
 
 Progress = Callable[[str], None]
 CHECKPOINT = "checkpoint"
+BEST = "best"  # the model folder of the best evaluation
 STATE_FILE = "state.json"
 EVAL_SEED = 10_000  # evaluation races are drawn from their own seed, never a training one
 
@@ -127,7 +132,7 @@ class TimedVecEnv(VecEnvWrapper):
 #: config fields a resumed run may change: its budget (and the torch threads)
 BUDGET_FIELDS = ("total_steps", "max_wall_s", "torch_threads")
 #: what a run writes into its folder (``force`` clears exactly these, nothing else)
-RUN_FILES = (CHECKPOINT, "eval.csv", "learning_curve.png", MODEL_FILE, VECNORM_FILE,
+RUN_FILES = (CHECKPOINT, BEST, "eval.csv", "learning_curve.png", MODEL_FILE, VECNORM_FILE,
              NORM_FILE, SCENARIO_FILE, CONFIG_FILE, META_FILE)
 
 
@@ -285,8 +290,17 @@ def _train(
     formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
     log_dir = out / (f"log_{state['segments']}" if state["segments"] else "log")
     model.set_logger(configure(str(log_dir), formats))
+    learners = list(cfg.learners) or list(scenario.car_names)
+    run_meta = {
+        "scenario": scenario.name,
+        "learners": learners,
+        "opponents": cfg.opponents,
+        "action_map": cfg.action_map,
+        **({"line_lookahead_m": LINE_LOOKAHEAD_M} if line is not None else {}),
+        **_map_settings(cfg.action_map),
+    }
     callback = _RunCallback(cfg, scenario, out, venv, timed, state, say, progress_every_s)
-    callback.line = line
+    callback.line, callback.meta, callback.learners = line, run_meta, learners
     callback.init_callback(model)  # a resume with no steps left still checkpoints and saves
     interrupted = False
     previous = _stop_on_sigterm()
@@ -309,12 +323,7 @@ def _train(
     meta = {
         "steps": callback.steps,
         "wall_s": wall,
-        "scenario": scenario.name,
-        "learners": list(cfg.learners) or list(scenario.car_names),
-        "opponents": cfg.opponents,
-        "action_map": cfg.action_map,
-        **({"line_lookahead_m": LINE_LOOKAHEAD_M} if line is not None else {}),
-        **_map_settings(cfg.action_map),
+        **run_meta,
         "eval": last,
         "interrupted": interrupted,
     }
@@ -383,6 +392,9 @@ class _RunCallback(BaseCallback):
         self.line: LineLaw | None = None
         self.steps = state["steps"]
         self.last_eval: dict | None = None
+        self.best_score = _read_best_score(out / BEST)
+        self.meta: dict[str, Any] = {}
+        self.learners: list[str] = []
 
     @property
     def wall_s(self) -> float:
@@ -448,6 +460,7 @@ class _RunCallback(BaseCallback):
         result.update(steps=self.steps, wall_s=self.wall_s)
         self.last_eval = result
         _append_eval(self.out / "eval.csv", result)
+        self._keep_if_best(result)
         self.say(
             f"eval at {self.steps:,} steps: clean finishes {result['clean_rate']:.0%}, "
             f"lead car {result['lead_time_s']:.3f} s, "
@@ -457,6 +470,21 @@ class _RunCallback(BaseCallback):
             )
         )
         return result
+
+    def _keep_if_best(self, result: dict) -> None:
+        """Save the model into ``best/`` when ``result`` beats the best evaluation."""
+        score = eval_score(result, self.learners)
+        if self.best_score is not None and score <= self.best_score:
+            return
+        self.best_score = score
+        best = self.out / BEST
+        best.mkdir(exist_ok=True)
+        if self.cfg.action_map == "plan":
+            for plan in self.out.glob("plan_*.npz"):
+                shutil.copy2(plan, best / plan.name)
+        meta = dict(self.meta, steps=self.steps, wall_s=self.wall_s, eval=result)
+        meta["best_score"] = list(score)
+        save_folder(best, self.model, self.venv, self.scenario, self.cfg, meta)
 
     def checkpoint(self) -> None:
         """Save model, normalization and run state into ``checkpoint/``."""
@@ -470,6 +498,25 @@ class _RunCallback(BaseCallback):
         atomic_write_text(ckpt / CONFIG_FILE, config_to_toml(self.cfg))  # resume checks it
         state = dict(self.state, segments=self.state["segments"] + 1)
         atomic_write_text(ckpt / STATE_FILE, json.dumps(state))  # last: the commit
+
+
+def eval_score(result: dict, learners: list[str]) -> tuple[float, float]:
+    """Order of evaluations (larger is better): the learners' lowest finish rate, then
+    minus their summed mean race time [s] (a car with no finish counts as infinitely slow)."""
+    cars = [result["cars"][c] for c in learners if c in result["cars"]]
+    rate = min((c["finish_rate"] for c in cars), default=0.0)
+    times = [c["mean_race_time_s"] for c in cars]
+    total = sum(times) if times and all(math.isfinite(t) for t in times) else math.inf
+    return (float(rate), -float(total))
+
+
+def _read_best_score(best: Path) -> tuple[float, float] | None:
+    """The score of the model kept in ``best/`` (a resumed run keeps beating it)."""
+    path = best / META_FILE
+    if not path.is_file():
+        return None
+    score = read_json(path).get("best_score")
+    return (float(score[0]), float(score[1])) if score else None
 
 
 def _next(steps: int, every: int) -> int:
