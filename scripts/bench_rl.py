@@ -1,11 +1,18 @@
-"""RL training benchmark: PPO self-play on the default scenario (the config of
-``baselines/configs/ppo-selfplay.toml``) for a fixed wall-time budget per seed; end-to-end
-env-steps/s, the share of the wall time spent in the simulator's VecEnv (the rest is
-SB3: policy forward passes, rollout buffer, gradient steps), and the deterministic
-evaluation's learning curve against steps and wall time, one line per seed.
+"""RL training benchmark: a training config (default
+``baselines/configs/ppo-selfplay.toml``, PPO self-play on the default scenario) for a
+fixed wall-time budget per seed; end-to-end env-steps/s, the share of the wall time
+spent in the simulator's VecEnv (the rest is SB3: policy forward passes, rollout
+buffer, gradient steps), and the deterministic evaluation's learning curve of every
+learner car against steps and wall time, one line per seed, with the Nash laps of
+``baselines/nash.npz`` as reference.
 
     python scripts/bench_rl.py                       # 3 seeds x 3 minutes
     python scripts/bench_rl.py --seconds 60 --docs   # and refresh docs/benchmarks.md
+    python scripts/bench_rl.py --config baselines/configs/ppo-plan-selfplay.toml --docs
+
+The table goes between the ``bench_rl`` markers of docs/benchmarks.md keyed by the
+config's name (``table`` for the default config), the figure to
+``docs/figures/rl_learning_curves[_NAME].png``.
 
 Runs go to ``--out`` (default /tmp/f1_marl_bench_rl); a seed already finished there is
 read back, not rerun (Ctrl-C stops a run cleanly with its checkpoint; run again to go
@@ -24,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from f1_marl.benchmarking import refresh_docs, run_header
+from f1_marl.drivers.policies import load_baseline
 from f1_marl.fileio import atomic_path, atomic_write_text
 from f1_marl.rl.config import load_config
 from f1_marl.rl.curves import read_eval_csv
@@ -31,6 +39,12 @@ from f1_marl.rl.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
 DONE = "bench.json"
+DEFAULT_CONFIG = ROOT / "baselines/configs/ppo-selfplay.toml"
+
+
+def learner_cars(data: dict) -> list[str]:
+    """The cars with a race-time column in an eval.csv (its learners)."""
+    return [k[len("race_time_"):-len("_s")] for k in data if k.startswith("race_time_")]
 
 
 def run_seed(config: Path, seed: int, seconds: float, out: Path) -> dict:
@@ -58,24 +72,33 @@ def run_seed(config: Path, seed: int, seconds: float, out: Path) -> dict:
     return result
 
 
-def figure(outs: list[Path], path: Path) -> None:
-    """Lead-car race time of every seed's evaluations against steps and wall time."""
+def figure(outs: list[Path], path: Path, title: str) -> None:
+    """Every learner car's race time (finished races of each evaluation) of every seed
+    against steps and wall time, the Nash laps dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    nash = load_baseline("nash")
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    colors = {}
     for out in outs:
         data = read_eval_csv(out / "eval.csv")
-        for ax, key in zip(axes, ("steps", "wall_s"), strict=True):
-            ax.plot(data[key], data["lead_time_s"], "o-", label=out.name)
+        for car in learner_cars(data):
+            for ax, key in zip(axes, ("steps", "wall_s"), strict=True):
+                (line,) = ax.plot(data[key], data[f"race_time_{car}_s"], "o-", ms=3,
+                                  label=f"{out.name} {car}")
+                colors.setdefault(car, line.get_color())
     for ax, label in zip(axes, ("env-steps", "wall time [s]"), strict=True):
-        ax.axhline(41.254, color="k", ls="--", lw=0.8)
+        for car in colors:
+            ax.axhline(nash.car(car).lap_time, color="k", ls="--" if car == "A" else ":",
+                       lw=0.8, label=f"Nash {car}" if ax is axes[0] else None)
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("lead car race time [s] (clean races)")
-    axes[0].legend()
+    axes[0].set_ylabel("race time [s] (finished races)")
+    axes[0].legend(fontsize=7, ncol=2)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
@@ -101,38 +124,50 @@ def markdown(results: list[dict], outs: list[Path], header: str) -> str:
         )
     rates = [r["steps_per_s"] for r in results]
     lines += ["", f"Mean {np.mean(rates):,.0f} env-steps/s end to end.", "", "Learning curves:", ""]
-    lines += ["| seed | (env-steps, wall s, clean %, lead car s) per evaluation |", "|---|---|"]
+    lines += [
+        "| seed | car | (env-steps, wall s, finished %, race time s) per evaluation |",
+        "|---|---|---|",
+    ]
     for out, r in zip(outs, results, strict=True):
         d = read_eval_csv(out / "eval.csv")
-        points = ", ".join(
-            f"({s / 1e6:.1f} M, {w:.0f}, {c:.0%}, {t:.1f})"
-            for s, w, c, t in zip(
-                d["steps"], d["wall_s"], d["clean_rate"], d["lead_time_s"], strict=True
+        for car in learner_cars(d):
+            points = ", ".join(
+                f"({s / 1e6:.1f} M, {w:.0f}, {c:.0%}, {t:.2f})"
+                for s, w, c, t in zip(
+                    d["steps"], d["wall_s"], d[f"finish_rate_{car}"], d[f"race_time_{car}_s"],
+                    strict=True,
+                )
             )
-        )
-        lines.append(f"| {r['seed']} | {points} |")
+            lines.append(f"| {r['seed']} | {car} | {points} |")
     return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default=str(ROOT / "baselines/configs/ppo-selfplay.toml"))
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG))
     parser.add_argument("--seconds", type=float, default=180.0, help="wall budget per seed")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--out", default="/tmp/f1_marl_bench_rl")
     parser.add_argument("--docs", action="store_true", help="refresh docs/benchmarks.md")
     args = parser.parse_args()
+    config = Path(args.config)
+    if not config.is_file():
+        parser.error(f"--config: no training config {config}")
+    default = config.resolve() == DEFAULT_CONFIG.resolve()
+    key = "table" if default else config.stem
     outs = [Path(args.out) / f"seed_{s}" for s in range(args.seeds)]
     results = []
     for seed, out in enumerate(outs):
-        print(f"seed {seed}: {args.seconds:.0f} s of PPO self-play into {out}", flush=True)
-        results.append(run_seed(Path(args.config), seed, args.seconds, out))
-    fig = ROOT / "docs" / "figures" / "rl_learning_curves.png"
-    figure(outs, fig)
+        print(f"seed {seed}: {args.seconds:.0f} s of {config.name} into {out}", flush=True)
+        results.append(run_seed(config, seed, args.seconds, out))
+    name = "rl_learning_curves.png" if default else f"rl_learning_curves_{config.stem}.png"
+    fig = ROOT / "docs" / "figures" / name
+    figure(outs, fig, f"{config.name}, {args.seconds:.0f} s per seed")
     text = markdown(results, outs, run_header("scripts/bench_rl.py", sys.argv[1:]))
+    text += f"\n\nFigure: `docs/figures/{name}`."
     print(text)
     if args.docs:
-        refresh_docs(ROOT / "docs" / "benchmarks.md", "bench_rl", "table", text, "## RL training")
+        refresh_docs(ROOT / "docs" / "benchmarks.md", "bench_rl", key, text, "## RL training")
     print(f"figure {fig}; finished {time.strftime('%H:%M')}")
 
 

@@ -26,7 +26,7 @@ from f1_marl.rl.config import (  # noqa: E402
     config_to_toml,
     load_config,
 )
-from f1_marl.rl.exploit import approximate_exploitability  # noqa: E402
+from f1_marl.rl.exploit import approximate_exploitability, seed_gain  # noqa: E402
 from f1_marl.rl.saved import LearnedPolicy, load_model, read_meta  # noqa: E402
 from f1_marl.rl.train import CHECKPOINT, eval_score, train  # noqa: E402
 from f1_marl.scenario import load_scenario  # noqa: E402
@@ -303,17 +303,12 @@ def test_stored_selfplay_baseline_is_a_policy_spec(capsys) -> None:
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["policies"]["A"]["spec"] == f"ppo:{folder}"
     assert read_meta(folder)["steps"] > 1_000_000
-    # On the scenario it was trained on (the paper's interaction, flying start, N = 430,
-    # stored with the model) the pair finishes its races (docs/benchmarks.md); it was
-    # not retrained on the final defaults (README, "Measured").
-    from f1_marl.drivers.model_folders import read_scenario
-
-    trained_on = read_scenario(folder)
-    drivers = resolve_all({"A": f"ppo:{folder}", "B": f"ppo:{folder}"}, trained_on)
-    result = evaluate_drivers(drivers, trained_on, episodes=1, reference=False)
+    # the racing-map model races the default scenario's laps: slower than the solo
+    # optimum (41.05 s), faster than the scripted racing-line pair (46.9 / 48.5 s) it
+    # learned residuals of (baselines/README.md)
     for car in "AB":
-        assert result["cars"][car]["finish_rate"] == 1.0
-        assert 45.0 < result["cars"][car]["mean_lap_time_s"] < 60.0
+        assert out["cars"][car]["finish_rate"] == 1.0
+        assert 41.0 < out["cars"][car]["mean_lap_time_s"] < 48.5
 
 
 def test_line_map_geometry_targets_reach_the_limits() -> None:
@@ -409,3 +404,12 @@ def test_line_map_is_the_same_in_training_and_evaluation(tmp_path, mapping) -> N
         (out / "meta.json").write_text(json.dumps(meta))
         with pytest.raises(ActionMapError, match="'racing' map constants"):
             LearnedPolicy(out, "ppo")
+
+
+def test_seed_gain_needs_the_response_to_finish_as_often() -> None:
+    policy = {"finish_rate": 1.0, "mean_race_time_s": 42.0}
+    assert seed_gain(policy, {"finish_rate": 1.0, "mean_race_time_s": 41.5}) == pytest.approx(0.5)
+    assert math.isnan(seed_gain(policy, {"finish_rate": 0.9, "mean_race_time_s": 40.0}))
+    assert math.isnan(seed_gain(policy, {"finish_rate": 0.0, "mean_race_time_s": math.nan}))
+    slow = {"finish_rate": 0.5, "mean_race_time_s": 45.0}
+    assert seed_gain(slow, {"finish_rate": 0.5, "mean_race_time_s": 46.0}) == pytest.approx(-1.0)
