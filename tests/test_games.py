@@ -3,6 +3,8 @@ refined Stackelberg's guarantee, several cars, taxonomy on constructed costs."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from f1_marl.games.game import GameNLP
 from f1_marl.games.ibr import iterated_best_response
 from f1_marl.games.nash import solve_nash
 from f1_marl.games.options import GameOptions
-from f1_marl.games.refine import solve_refined
+from f1_marl.games.refine import NASH_KEPT, solve_refined
 from f1_marl.games.response import ResponseSolvers, shifted
 from f1_marl.games.stackelberg import solve_stackelberg
 from f1_marl.games.taxonomy import GameCosts, classify, is_dominant
@@ -65,7 +67,9 @@ def test_refined_stackelberg_leader_never_worse_than_nash(scenario, nash):
     refined = solve_refined(scenario, nash=nash, options=GameOptions(verify=False))
     nash_laps = nash.lap_times()
     for leader, sg in refined.stackelberg.items():
-        assert sg.converged
+        # converged, or (leader A here on a CPU without AVX-512: IPOPT's iteration
+        # limit) the Nash solution kept, which meets the bound
+        assert sg.converged or sg.status == NASH_KEPT, sg.status
         assert sg.meta["leader"] == leader
         assert sg.lap_times()[leader] <= nash_laps[leader] + 1e-6  # algorithm 1's bound
     assert refined.classification is not None
@@ -78,6 +82,25 @@ def test_refined_stackelberg_leader_never_worse_than_nash(scenario, nash):
     )
     kinds = [(k, leader) for k, leader, _ in refined.games()]
     assert kinds == [("nash", None), ("stackelberg", "A"), ("stackelberg", "B")]
+
+
+def test_refined_keeps_the_nash_solution_for_a_leader_whose_game_fails(
+    scenario, nash, monkeypatch
+):
+    import f1_marl.games.refine as refine
+
+    def failing(scenario, leader, **kwargs):
+        return replace(nash, kind="stackelberg", converged=False,
+                       status="Maximum_Iterations_Exceeded", meta={"leader": leader})
+
+    monkeypatch.setattr(refine, "solve_stackelberg", failing)
+    said = []
+    refined = refine.solve_refined(scenario, nash=nash, leaders=("B",), progress=said.append)
+    sg = refined.stackelberg["B"]
+    assert sg.status == NASH_KEPT and not sg.converged and sg.kind == "stackelberg"
+    assert sg.lap_times() == nash.lap_times() and sg.meta["leader"] == "B"
+    assert sg.meta["refined_fallback"]["status"] == "Maximum_Iterations_Exceeded"
+    assert any("Nash solution is kept" in s for s in said)
 
 
 def test_stackelberg_repairs_a_follower_left_off_its_best_response(scenario, solvers):

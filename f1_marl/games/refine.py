@@ -6,11 +6,20 @@ multipliers are already those of a KKT point). A leader can always do at least a
 as in Nash, so the bound only excludes the worse local solutions a plain Stackelberg
 solve can land on (its summed objective trades the leader's time for the follower's).
 Result: the solution set {NG, SG(A,B), SG(B,A)} and, for two cars, its classification.
+
+Where a leader's bounded game does not converge (IPOPT's iteration limit: the default
+scenario at N = 60 with leader A on a CPU without AVX-512, whose floating-point path
+starts it from a Nash found as a fixed point of the best responses), the Nash solution
+is that leader's refined result, labelled ``status = NASH_KEPT`` and ``converged =
+False``, with the failed solve's status and laps in ``meta["refined_fallback"]``: the
+Nash strategies meet the bound (the leader's lap is its Nash lap and the followers
+answer it with their Nash strategies), so algorithm 1's guarantee holds, but no better
+Stackelberg point was found.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from f1_marl.games.nash import solve_nash
 from f1_marl.games.options import GameOptions
@@ -19,6 +28,23 @@ from f1_marl.games.stackelberg import solve_stackelberg
 from f1_marl.games.taxonomy import Classification, GameCosts, classify
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario
+
+
+#: the status of a leader's refined result that is the Nash solution (its game failed)
+NASH_KEPT = "nash_kept"
+
+
+def nash_kept(nash: Solution, leader: str, failed: Solution) -> Solution:
+    """The Nash solution as ``leader``'s refined Stackelberg result when that game's
+    solve ``failed``: kind stackelberg, status NASH_KEPT, not converged, the failed
+    solve's status and lap times [s] in ``meta["refined_fallback"]``."""
+    meta = dict(nash.meta)
+    meta.update(
+        leader=leader,
+        leader_bound_s=nash.lap_times()[leader],
+        refined_fallback={"status": failed.status, "lap_time_s": failed.lap_times()},
+    )
+    return replace(nash, kind="stackelberg", status=NASH_KEPT, converged=False, meta=meta)
 
 
 @dataclass
@@ -46,7 +72,9 @@ def solve_refined(
     raise_on_failure: bool = True,
 ) -> RefinedSet:
     """Algorithm 1 on ``scenario``: Nash, then each Stackelberg game (default: every car
-    leads once) with ``J_leader <= J_leader_Nash``."""
+    leads once) with ``J_leader <= J_leader_Nash``; a leader whose game does not
+    converge gets the Nash solution (:func:`nash_kept`). ``raise_on_failure`` applies
+    to the Nash solve."""
     options = options or GameOptions()
     solvers = ResponseSolvers(scenario, options.car_solver, progress, options.jobs)
     if nash is None:
@@ -65,7 +93,7 @@ def solve_refined(
                 f"refined Stackelberg, leader {leader}: J_{leader} <= "
                 f"{nash_laps[leader]:.4f} s (its Nash lap)"
             )
-        out[leader] = solve_stackelberg(
+        sg = solve_stackelberg(
             scenario,
             leader,
             leader_bound=nash_laps[leader],
@@ -73,8 +101,16 @@ def solve_refined(
             start=nash.cars,
             solvers=solvers,
             progress=progress,
-            raise_on_failure=raise_on_failure,
+            raise_on_failure=False,
         )
+        if not sg.converged:
+            if progress:
+                progress(
+                    f"refined Stackelberg, leader {leader}: {sg.status}; the Nash solution "
+                    "is kept as its result (it meets the bound; no better point found)"
+                )
+            sg = nash_kept(nash, leader, sg)
+        out[leader] = sg
     classification = None
     names = scenario.car_names
     if len(names) == 2 and set(out) == set(names):
