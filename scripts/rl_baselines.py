@@ -27,6 +27,7 @@ from f1_marl.drivers.exploit import ExploitError, open_loop_regret
 from f1_marl.drivers.policies import load_baseline, start_of
 from f1_marl.drivers.policy_eval import evaluate_drivers, race_once
 from f1_marl.drivers.specs import resolve_all
+from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.fileio import atomic_write_text, dumps_strict
 from f1_marl.rl.curves import plot_against_solution
 from f1_marl.rl.exploit import approximate_exploitability
@@ -215,9 +216,7 @@ def figure(say) -> dict | None:
     scenario = load_scenario("default")
     nash = load_baseline("nash")
     drivers = resolve_all({"A": f"ppo:{folder}", "B": f"ppo:{folder}"}, scenario)
-    from f1_marl.env.parallel import F1RacingEnv
-
-    env = F1RacingEnv(scenario)
+    env = F1RacingEnv(scenario, action_mode={c: d.policy.action_mode for c, d in drivers.items()})
     runs = race_once(drivers, env, 0, starts=start_of(nash, ["A", "B"]))
     path = ROOT / "docs" / "figures" / "rl_selfplay_vs_nash.png"
     segments = plot_against_solution(runs, nash, env.model.s, path,
@@ -272,13 +271,15 @@ def main() -> None:
             "argv": sys.argv[1:],
             "rows": rows,
             "cross": cross_table(args.cross_episodes, say) if args.cross_episodes else [],
-            "figure": figure(say),
         }
+        # the table first: a failing figure must not lose the rows' minutes of work
+        atomic_write_text(BASE / "rl_table.json", dumps_strict(out, indent=1))
+        out["figure"] = figure(say)
         atomic_write_text(BASE / "rl_table.json", dumps_strict(out, indent=1))
     block = readme_block(out, out.get("argv", sys.argv[1:]))
     refresh_docs(BASE / "README.md", "rl_baselines", "table", block, "## RL baselines")
     print(block)
-    print(json.dumps(out["figure"], indent=1, default=str))
+    print(json.dumps(out.get("figure"), indent=1, default=str))
 
 
 if __name__ == "__main__":
