@@ -143,7 +143,7 @@ def table(rows: list[dict]) -> str:
 
         def approx(c, a):
             if _missing(a["gain_s"]):
-                return f"{c}: no response finished"
+                return f"{c}: no response finished its races as often as the policy"
             loop = " (closed vs open loop)" if a["closed_loop_vs_open_loop"] else ""
             return f"{c} {_gain(a['gain_s'])}{loop}"
 
