@@ -55,9 +55,10 @@ def test_unknown_kind_lists_the_registry(custom_kind) -> None:
 def test_builtin_kinds_and_action_maps_are_registered() -> None:
     assert tuple(POLICY_KINDS)[:4] == ("nash", "stackelberg", "refined", "single")
     actions = pytest.importorskip("f1_marl.rl.actions")  # SB3
-    assert tuple(actions.ACTION_MAPS) == ("env", "pedal", "line", "racing")
-    assert [actions.action_size(m) for m in actions.ACTION_MAPS] == [4, 3, 3, 3]
+    assert tuple(actions.ACTION_MAPS) == ("env", "pedal", "line", "racing", "plan")
+    assert [actions.action_size(m) for m in actions.ACTION_MAPS] == [4, 3, 3, 3, 3]
     assert actions.action_map("racing").settings is not None
+    assert actions.action_map("plan").settings is not None
 
 
 def test_a_registered_action_map_converts(monkeypatch) -> None:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -197,7 +197,7 @@ class GameNLP:
         self.p = ca.vertcat(*(self.problems[n].p for n in names), self.eps, self.bound, self.weight)
         self.layout = layout
         self.transcription_s = time.perf_counter() - t0
-        self.nlp: CompiledNlp = compile_nlp(
+        self._nlp_args = (
             self.z,
             self.p,
             cost,
@@ -206,9 +206,9 @@ class GameNLP:
             np.concatenate(ubz),
             np.concatenate(lbg),
             np.concatenate(ubg),
-            self.options,
-            name="game",
         )
+        self.nlp: CompiledNlp = compile_nlp(*self._nlp_args, self.options, name="game")
+        self._cold: CompiledNlp | None = None
         self._node_values = ca.Function("nodes", [self.z, self.p], [q_expr])
 
     @property
@@ -269,6 +269,22 @@ class GameNLP:
         params = self.param_vector(eps, leader_bound, weight)
         return run_nlp(self.nlp, z0, params, lam_x0=lam_x0, lam_g0=lam_g0)
 
+    @property
+    def warm(self) -> bool:
+        """Whether the game's IPOPT settings warm start (and so a cold retry differs)."""
+        return bool(self.options.warm_start or self.options.mu_init is not None)
+
+    def solve_cold(
+        self, z0: np.ndarray, eps: float, *, leader_bound: float = np.inf, weight: float = 1.0
+    ) -> NlpResult:
+        """:meth:`solve` from ``z0`` without multipliers, IPOPT's default barrier start
+        and no warm-start options (the same NLP, built once on first use with the warm
+        build's derivatives)."""
+        if self._cold is None:
+            cold = replace(self.options, warm_start=False, mu_init=None)
+            self._cold = compile_nlp(*self._nlp_args, cold, name="game_cold", derivatives_of=self.nlp)
+        return run_nlp(self._cold, z0, self.param_vector(eps, leader_bound, weight))
+
     def cars(self, z: np.ndarray, eps: float = 0.0) -> dict[str, CarSolution]:
         """Every car's solution at outer point z (followers carry their multipliers in
         the best-response layout, for warm starts and verification)."""
@@ -320,16 +336,33 @@ def run_stages(
         result = game.solve(
             z, eps, leader_bound=leader_bound, weight=weight, lam_x0=lam_x, lam_g0=lam_g
         )
+        retry = None
+        if not result.success and game.warm:
+            # A warm start at a small barrier parameter from a point that is primal but
+            # not dual feasible can creep into the infeasible region with tiny steps
+            # (the default scenario at N = 60, leader A, on a CPU without AVX-512: 1000
+            # iterations, constraint violation 0.14); cold from the same point it took
+            # 90 iterations.
+            cold = game.solve_cold(z, eps, leader_bound=leader_bound, weight=weight)
+            retry = {"warm_status": result.status, "warm_iterations": result.iterations,
+                     "warm_solve_s": result.solve_s}
+            if progress:
+                progress(f"KKT stage eps={eps:g}: {result.status} warm started, "
+                         f"{result.iterations} it; cold retry: {cold.status}, {cold.iterations} it")
+            if cold.success:
+                result = cold
         cars = game.cars(result.x, eps)
         row = {
             "eps": eps,
             "cost_weight": weight,
             "status": result.status,
-            "iterations": result.iterations,
-            "solve_s": result.solve_s,
+            "iterations": result.iterations + (retry["warm_iterations"] if retry else 0),
+            "solve_s": result.solve_s + (retry["warm_solve_s"] if retry else 0.0),
             "lap_time_s": {n: c.lap_time for n, c in cars.items()},
             "max_residual": max(game.residuals(result).values()),
         }
+        if retry:
+            row["cold_retry"] = retry
         stages.append(row)
         if progress:
             laps = ", ".join(f"{n} {t:.4f}" for n, t in row["lap_time_s"].items())
