@@ -259,7 +259,7 @@ def test_stored_case_study_2_is_mirrored_and_verified():
 def test_stored_case_study_3_overtakes_and_verification():
     """baselines/studies/energy-overtake.json (Monza, N = 250, the final defaults, made
     by scripts/case_studies.py from the continuation sweep of 2026-12-22, which was
-    stopped with 4 of the 11 energies run, docs/case-studies.md): every stored case
+    stopped with 6 of the 11 energies run, docs/case-studies.md): every stored case
     verified, its overtakes consistent with who finishes ahead, no pass in the first
     180 m (the common start: both cars at the same speed); a case solved from a
     neighbour names a grid neighbour; the cases that did not converge are listed,
