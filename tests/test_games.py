@@ -67,8 +67,8 @@ def test_refined_stackelberg_leader_never_worse_than_nash(scenario, nash):
     refined = solve_refined(scenario, nash=nash, options=GameOptions(verify=False))
     nash_laps = nash.lap_times()
     for leader, sg in refined.stackelberg.items():
-        # converged, or (leader A here on a CPU without AVX-512: IPOPT's iteration
-        # limit) the Nash solution kept, which meets the bound
+        # converged (leader A on a CPU without AVX-512 after the cold retry), or the
+        # Nash solution kept where a game fails warm and cold: it meets the bound
         assert sg.converged or sg.status == NASH_KEPT, sg.status
         assert sg.meta["leader"] == leader
         assert sg.lap_times()[leader] <= nash_laps[leader] + 1e-6  # algorithm 1's bound

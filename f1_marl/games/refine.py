@@ -7,10 +7,10 @@ as in Nash, so the bound only excludes the worse local solutions a plain Stackel
 solve can land on (its summed objective trades the leader's time for the follower's).
 Result: the solution set {NG, SG(A,B), SG(B,A)} and, for two cars, its classification.
 
-Where a leader's bounded game does not converge (IPOPT's iteration limit: the default
-scenario at N = 60 with leader A on a CPU without AVX-512, whose floating-point path
-starts it from a Nash found as a fixed point of the best responses), the Nash solution
-is that leader's refined result, labelled ``status = NASH_KEPT`` and ``converged =
+Where a leader's bounded game does not converge, warm started or in the cold retry of
+:func:`f1_marl.games.game.run_stages` (on a CPU without AVX-512 the default scenario's
+leader-A game at N = 60 needed that retry: docs/games.md), the Nash solution is that
+leader's refined result, labelled ``status = NASH_KEPT`` and ``converged =
 False``, with the failed solve's status and laps in ``meta["refined_fallback"]``: the
 Nash strategies meet the bound (the leader's lap is its Nash lap and the followers
 answer it with their Nash strategies), so algorithm 1's guarantee holds, but no better
