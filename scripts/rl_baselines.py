@@ -25,9 +25,8 @@ from pathlib import Path
 from f1_marl.benchmarking import refresh_docs
 from f1_marl.drivers.exploit import ExploitError, open_loop_regret
 from f1_marl.drivers.policies import load_baseline, start_of
-from f1_marl.drivers.policy_eval import evaluate_drivers, race_once
+from f1_marl.drivers.policy_eval import evaluate_drivers, race_env, race_once
 from f1_marl.drivers.specs import resolve_all
-from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.fileio import atomic_write_text, dumps_strict
 from f1_marl.rl.curves import plot_against_solution
 from f1_marl.rl.exploit import approximate_exploitability
@@ -216,7 +215,7 @@ def figure(say) -> dict | None:
     scenario = load_scenario("default")
     nash = load_baseline("nash")
     drivers = resolve_all({"A": f"ppo:{folder}", "B": f"ppo:{folder}"}, scenario)
-    env = F1RacingEnv(scenario, action_mode={c: d.policy.action_mode for c, d in drivers.items()})
+    env = race_env(drivers, scenario)
     runs = race_once(drivers, env, 0, starts=start_of(nash, ["A", "B"]))
     path = ROOT / "docs" / "figures" / "rl_selfplay_vs_nash.png"
     segments = plot_against_solution(runs, nash, env.model.s, path,

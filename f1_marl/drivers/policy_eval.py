@@ -66,6 +66,23 @@ class CarRun:
         return np.asarray(self.controls, dtype=float).reshape(-1, len(CONTROL_NAMES)).T
 
 
+def race_env(drivers: Mapping[str, Driver], scenario: Scenario, **env_kwargs: Any) -> F1RacingEnv:
+    """The PettingZoo env of ``scenario`` in which ``drivers`` race: each car in its
+    driver's action mode (``env_kwargs``: the env's other options)."""
+    modes = {car: d.policy.action_mode for car, d in drivers.items()}
+    return F1RacingEnv(scenario, action_mode=modes, **env_kwargs)
+
+
+def fixed_starts(
+    drivers: Mapping[str, Driver], starts: Mapping[str, Mapping[str, float]] | None = None
+) -> dict[str, Mapping[str, float]]:
+    """The start states a race fixes: each replay's own start, then ``starts``."""
+    return {
+        **{car: d.start for car, d in drivers.items() if d.start is not None},
+        **dict(starts or {}),
+    }
+
+
 def race_once(
     drivers: Mapping[str, Driver],
     env: F1RacingEnv,
@@ -75,10 +92,7 @@ def race_once(
     """One episode of ``drivers`` in ``env`` (seed ``seed``), every car recorded;
     ``starts`` fixes cars' start states (``{car: {"t", "v", "y", "phi", "E_b"}}``), for
     the others a replay starts at its solution's start, anything else as drawn."""
-    starts = {
-        **{car: d.start for car, d in drivers.items() if d.start is not None},
-        **dict(starts or {}),
-    }
+    starts = fixed_starts(drivers, starts)
     obs, infos = env.reset(seed=seed, options={"start": starts} if starts else None)
     names = list(env.possible_agents)
     runs = {n: CarRun() for n in names}
@@ -154,8 +168,7 @@ def evaluate_drivers(
     driven lap's gaps to them (``gap_to_solo_s``, ``gap_to_nash_s``)."""
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    modes = {car: d.policy.action_mode for car, d in drivers.items()}
-    env = F1RacingEnv(scenario, action_mode=modes, **dict(env_kwargs or {}))
+    env = race_env(drivers, scenario, **dict(env_kwargs or {}))
     names = list(env.possible_agents)
     runs: list[dict[str, CarRun]] = []
     winners: list[str | None] = []

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from f1_marl.drivers.policy_eval import fixed_starts, race_env
 from f1_marl.drivers.specs import Driver
-from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.errors import F1MarlError, OutputPathError
 from f1_marl.fileio import atomic_path
 from f1_marl.scenario import Scenario
@@ -71,12 +71,8 @@ def race_frames(
     ``every`` steps and the last, each downsampled by ``scale`` (2: 338 x 600)."""
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
         raise ValueError(f"every must be an integer >= 1, got {every!r}")
-    modes = {car: d.policy.action_mode for car, d in drivers.items()}
-    env = F1RacingEnv(scenario, action_mode=modes, render_mode="rgb_array")
-    fixed = {
-        **{car: d.start for car, d in drivers.items() if d.start is not None},
-        **dict(starts or {}),
-    }
+    env = race_env(drivers, scenario, render_mode="rgb_array")
+    fixed = fixed_starts(drivers, starts)
     obs, infos = env.reset(seed=seed, options={"start": fixed} if fixed else None)
     frames = [env.render()[::scale, ::scale]]
     step = 0

@@ -282,7 +282,9 @@ class GameNLP:
         build's derivatives)."""
         if self._cold is None:
             cold = replace(self.options, warm_start=False, mu_init=None)
-            self._cold = compile_nlp(*self._nlp_args, cold, name="game_cold", derivatives_of=self.nlp)
+            self._cold = compile_nlp(
+                *self._nlp_args, cold, name="game_cold", derivatives_of=self.nlp
+            )
         return run_nlp(self._cold, z0, self.param_vector(eps, leader_bound, weight))
 
     def cars(self, z: np.ndarray, eps: float = 0.0) -> dict[str, CarSolution]:

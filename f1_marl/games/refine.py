@@ -29,7 +29,6 @@ from f1_marl.games.taxonomy import Classification, GameCosts, classify
 from f1_marl.ocp.solution import Solution
 from f1_marl.scenario import Scenario
 
-
 #: the status of a leader's refined result that is the Nash solution (its game failed)
 NASH_KEPT = "nash_kept"
 
