@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from f1_marl.benchmarking import machine_line
-from f1_marl.drivers.specs import replayed_solution
+from f1_marl.drivers.solutions import replayed_solution
 from f1_marl.env.vec_env import F1VecEnv
 from f1_marl.rl.actions import LineLaw, to_env_actions
 from f1_marl.rl.plan_map import plan_solutions

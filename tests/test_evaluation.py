@@ -11,7 +11,8 @@ from f1_marl.cli import main
 from f1_marl.drivers.exploit import ExploitError, open_loop_regret
 from f1_marl.drivers.policies import load_baseline
 from f1_marl.drivers.policy_eval import ci95, evaluate_drivers
-from f1_marl.drivers.specs import PolicySpecError, parse_spec, resolve, resolve_all, solution_key
+from f1_marl.drivers.solutions import solution_key
+from f1_marl.drivers.specs import PolicySpecError, parse_spec, resolve, resolve_all
 from f1_marl.scenario import load_scenario
 
 

@@ -62,7 +62,7 @@ def _race(scenario, law, n_races, residual, seed=1, noise=0.0):
 def test_zero_residual_alone_laps_as_the_solver(scenario) -> None:
     alone = scenario.replace(cars=(scenario.car("A"),))
     law = LineLaw.for_scenario(alone, ["A"], mapping="plan")
-    from f1_marl.drivers.specs import replayed_solution
+    from f1_marl.drivers.solutions import replayed_solution
 
     optimum = replayed_solution("single", "", "A", alone).car("A").lap_time
     plan = plan_solutions(alone, ["A"])[0].car("A").lap_time

@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 from scipy import stats as sps
 
-from f1_marl.drivers.specs import Driver, Progress, describe, replayed_solution
+from f1_marl.drivers.solutions import replayed_solution
+from f1_marl.drivers.specs import Driver, Progress, describe
 from f1_marl.env.parallel import F1RacingEnv
 from f1_marl.physics import CONTROL_NAMES, STATE_NAMES
 from f1_marl.scenario import Scenario
@@ -184,6 +185,10 @@ def evaluate_drivers(
             )
             progress(f"episode {ep + 1}/{episodes} (seed {seed + ep}): {laps}")
     cars = {n: _car_metrics(n, runs, winners) for n in names}
+    for n in names:  # a driver's own figures (the receding-horizon drivers' solves)
+        report = getattr(drivers[n].policy, "report", None)
+        if callable(report):
+            cars[n].update(report())
     if reference:
         _add_reference(cars, scenario, progress)
     return {

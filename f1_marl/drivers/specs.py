@@ -13,6 +13,11 @@ spec                      driver
 ``random`` / ``random:S``  uniform random normalized actions (seed S)
 ``ppo:PATH`` / ``sac:PATH``  a saved model folder (:mod:`f1_marl.rl.saved`)
 ``rllib:PATH``            an RLlib policy folder (:mod:`f1_marl.distributed.rllib_policy`)
+``mpc-nash[:K=V,..]``     re-solves the Nash game of the next H metres every K metres
+                          (closed loop, :mod:`f1_marl.drivers.mpc`; options ``H``,
+                          ``every``, ``sweeps``, ``tol``, ``max_solve_s``)
+``mpc[:K=V,..]``          the same receding horizon, the other cars as obstacles at
+                          constant speed
 ========================  ==========================================================
 
 The learned kinds read their folder here (:mod:`f1_marl.drivers.model_folders`) and
@@ -34,9 +39,6 @@ same solution), else they are solved once and cached in
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -52,19 +54,18 @@ from f1_marl.drivers.model_folders import (
     read_rllib_meta,
     read_scenario,
 )
+from f1_marl.drivers.mpc import MpcOptionError, RecedingHorizonPolicy, parse_mpc_options, solo_plans
 from f1_marl.drivers.policies import (
     CenterlinePolicy,
     Policy,
     RandomPolicy,
     ReplayPolicy,
-    baseline_names,
-    load_baseline,
     start_of,
 )
+from f1_marl.drivers.solutions import replayed_solution
 from f1_marl.errors import F1MarlError
-from f1_marl.games.runner import baseline_name, run_game
 from f1_marl.ocp.solution import Solution
-from f1_marl.scenario import Scenario, scenario_to_dict
+from f1_marl.scenario import Scenario
 
 REPLAY_KINDS = ("nash", "stackelberg", "refined", "single")
 Progress = Callable[[str], None]
@@ -291,6 +292,40 @@ register_policy_kind(
 )
 
 
+def _mpc_factory(game: bool) -> Callable[..., Driver]:
+    def make(
+        arg: str, car: str, scenario: Scenario, *, spec: str, progress: Progress | None = None
+    ) -> Driver:
+        try:
+            options = parse_mpc_options(spec, arg, float(scenario.mesh().s[-1]))
+        except MpcOptionError as exc:
+            raise PolicySpecError(str(exc)) from None
+        policy = RecedingHorizonPolicy(
+            scenario, car, game=game, options=options, plans=solo_plans(scenario, progress)
+        )
+        return Driver(spec, car, policy)
+
+    return make
+
+
+register_policy_kind(
+    "mpc-nash",
+    _mpc_factory(True),
+    "re-solves the Nash game of the next H metres every K metres (closed loop)",
+    argument="optional",
+    usage="mpc-nash[:H=600,every=50]",
+    batched=False,
+)
+register_policy_kind(
+    "mpc",
+    _mpc_factory(False),
+    "the same receding horizon, the other cars as obstacles at constant speed",
+    argument="optional",
+    usage="mpc[:H=600,every=50]",
+    batched=False,
+)
+
+
 def check_model_fits(spec: str, folder: Path, scenario: Scenario) -> None:
     """A model folder's training scenario against the one it is to drive in: another
     number of cars (another observation size) is a PolicySpecError; another track a
@@ -322,77 +357,6 @@ def resolve_all(
             f"need one policy per car {names} of scenario {scenario.name!r}, got {sorted(specs)}"
         )
     return {car: resolve(specs[car], car, scenario, progress=progress) for car in names}
-
-
-def replayed_solution(
-    kind: str,
-    arg: str,
-    car: str,
-    scenario: Scenario,
-    *,
-    progress: Progress | None = None,
-    solve: bool = True,
-) -> Solution | None:
-    """The solution a replay spec plays: stored baseline, cached, or solved now (None
-    instead of solving when ``solve`` is false)."""
-    if arg:
-        scenario.car(arg)  # the leader must be a car of the scenario
-    stem = f"single_{car}" if kind == "single" else baseline_name(kind, arg)
-    if kind != "single" and stem in baseline_names():
-        stored = load_baseline(stem)
-        if solution_key(stored.scenario) == solution_key(scenario):
-            return stored
-    cached = cache_dir() / solution_key(scenario) / f"{kind}_{arg or car}.npz"
-    if cached.is_file():
-        return Solution.load(cached)
-    if not solve:
-        return None
-    say = progress or (lambda text: None)
-    say(f"no stored {kind} solution for scenario {scenario.name!r}: solving it ({cached})")
-    solution = _solve(kind, arg, car, scenario, progress)
-    cached.parent.mkdir(parents=True, exist_ok=True)
-    solution.save(cached)
-    return solution
-
-
-def _solve(
-    kind: str, arg: str, car: str, scenario: Scenario, progress: Progress | None
-) -> Solution:
-    """Solve the game a replay spec plays (:func:`f1_marl.games.runner.run_game`;
-    a solver failure raises): ``refined:CAR`` is the refined set with CAR leading."""
-    if kind == "refined":
-        result = run_game(
-            "refined", scenario, progress=progress, leaders=(arg,), raise_on_failure=True
-        )
-        return next(p.solution for p in result.parts if p.leader == arg)
-    return run_game(
-        kind, scenario, car=car, leader=arg or None, progress=progress, raise_on_failure=True
-    ).solution
-
-
-def solution_key(scenario: Scenario) -> str:
-    """A short hash of what a solution depends on: track, mesh, switches, cars'
-    parameters and start (not the env's random start ranges, names or sources)."""
-    d = scenario_to_dict(scenario)
-    keep = {
-        k: d[k] for k in ("track_name", "mesh_n", "mesh_refinement", "wake", "collision", "start")
-    }
-    keep["cars"] = [
-        {k: c[k] for k in ("name", "params", "t_init", "y_init", "v_init", "phi_init")}
-        for c in d["cars"]
-    ]
-    if d.get("straight_zones") is not None:  # only when set: older keys stay as they were
-        keep["straight_zones"] = d["straight_zones"]
-    return hashlib.sha1(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def cache_dir() -> Path:
-    """Folder of solved-and-cached equilibria."""
-    explicit = os.environ.get("F1_MARL_CACHE")
-    if explicit:
-        return Path(explicit).expanduser() / "equilibria"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg).expanduser() if xdg else Path.home() / ".cache") / "f1_marl" / "equilibria"
 
 
 class BatchedReplay:

@@ -20,6 +20,8 @@ Every agent gets the same keys, in this order (units SI, as in the dict infos):
 * ``gap_t_<car>`` [s], ``gap_y_<car>`` [m] and ``gap_racing_<car>`` (bool) for every car
   of the scenario, the agent itself included (so that all agents share the keys): this
   car minus that one while that car races (the dict's ``gaps``), else 0 and False;
+* ``observed_v_<car>`` [m/s] and ``observed_phi_<car>`` [rad] for every car: that
+  car's speed and heading while it races (the dict's ``observed``), else 0;
 * ``override`` (bool) where a car of the scenario has an override curve (2026 rules).
 """
 
@@ -65,6 +67,8 @@ class NumericInfos:
         keys += ["sectors_timed"]
         for car in self.cars:
             keys += [f"gap_t_{car}", f"gap_y_{car}", f"gap_racing_{car}"]
+        for car in self.cars:
+            keys += [f"observed_v_{car}", f"observed_phi_{car}"]
         if self.override:
             keys.append("override")
         return tuple(keys)
@@ -130,6 +134,13 @@ def _gaps(layout: NumericInfos, value: Mapping[str, tuple[float, float]], out: d
         out[f"gap_racing_{car}"] = car in value
 
 
+def _observed(layout: NumericInfos, value: Mapping[str, Mapping[str, float]], out: dict) -> None:
+    for car in layout.cars:
+        seen = value.get(car, {})
+        out[f"observed_v_{car}"] = float(seen.get("v", 0.0))
+        out[f"observed_phi_{car}"] = float(seen.get("phi", 0.0))
+
+
 _HANDLERS: dict[str, Callable[[NumericInfos, Any, dict], None]] = {
     "state": _state,
     "s": _scalar("s", float),
@@ -142,6 +153,7 @@ _HANDLERS: dict[str, Callable[[NumericInfos, Any, dict], None]] = {
     "lap_times": _times("lap", lambda layout: layout.laps),
     "sector_times": _times("sector", lambda layout: layout.laps * layout.sectors),
     "gaps": _gaps,
+    "observed": _observed,
     "override": _scalar("override", bool),
     **{flag: _scalar(flag, bool) for flag in FLAGS},
 }

@@ -151,8 +151,10 @@ class F1RacingEnv(ParallelEnv):
     ``f1_marl.sim.LIMITS``), ``infeasible``, the events ``off_track``, ``wall``,
     ``collision``, ``stalled``, ``spun``, ``retired`` (the reason, or None),
     ``finished``, ``lap_times``/``sector_times`` [s] so far (found where the arc
-    length crosses the line and the sector boundaries), and ``gaps`` ({other racing
-    car: (t_gap [s], y_gap [m])}, this car minus the other).
+    length crosses the line and the sector boundaries), ``gaps`` ({other racing
+    car: (t_gap [s], y_gap [m])}, this car minus the other) and ``observed`` ({other
+    racing car: {"v" [m/s], "phi" [rad]}}: what a team sees of it beside the gaps; the
+    closed-loop game drivers read both).
 
     ``infos="numeric"`` gives the same content as flat, fixed-size numbers per agent
     (float, int, bool; the same keys for every agent), for libraries that make tensors
@@ -473,6 +475,11 @@ class F1RacingEnv(ParallelEnv):
             "sector_times": tuple(self._sector_times[i]),
             "gaps": {
                 self.possible_agents[j]: (x.t - xj.t, x.y - xj.y)
+                for j, xj in enumerate(race.cars)
+                if j != i and race.active[j]
+            },
+            "observed": {
+                self.possible_agents[j]: {"v": xj.v, "phi": xj.phi}
                 for j, xj in enumerate(race.cars)
                 if j != i and race.active[j]
             },

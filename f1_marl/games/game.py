@@ -120,20 +120,7 @@ class GameNLP:
         self.leaders = tuple(n for n in names if n in leaders)
         self.followers = tuple(n for n in names if n in followers)
         self.options = options or SolverOptions()
-        check_start_clear(scenario)
-        mesh = scenario.mesh()
-        self.problems: dict[str, AgentProblem] = {
-            n: build_agent_problem(
-                mesh,
-                scenario.car(n).params,
-                name=n,
-                others=[o for o in names if o != n],
-                wake=scenario.wake,
-                collision=scenario.collision,
-                start=nlp_start(scenario),
-            )
-            for n in names
-        }
+        self.problems: dict[str, AgentProblem] = self._build_problems(scenario, names)
         self.blocks: dict[str, KKTBlock] = {n: kkt_block(self.problems[n]) for n in followers}
         self.eps = ca.SX.sym("eps")
         self.bound = ca.SX.sym("J_leader_max")
@@ -210,6 +197,24 @@ class GameNLP:
         self.nlp: CompiledNlp = compile_nlp(*self._nlp_args, self.options, name="game")
         self._cold: CompiledNlp | None = None
         self._node_values = ca.Function("nodes", [self.z, self.p], [q_expr])
+
+    def _build_problems(self, scenario: Scenario, names: Sequence[str]) -> dict[str, AgentProblem]:
+        """Every car's problem on the scenario's lap, the others as symbols (a game on
+        another stretch of track builds its own: :mod:`f1_marl.games.horizon`)."""
+        check_start_clear(scenario)
+        mesh = scenario.mesh()
+        return {
+            n: build_agent_problem(
+                mesh,
+                scenario.car(n).params,
+                name=n,
+                others=[o for o in names if o != n],
+                wake=scenario.wake,
+                collision=scenario.collision,
+                start=nlp_start(scenario),
+            )
+            for n in names
+        }
 
     @property
     def build_s(self) -> float:

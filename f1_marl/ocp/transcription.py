@@ -62,6 +62,19 @@ PARAM_NAMES = ("t_init", "E_b0", "dE_b_target")
 #: cars that differ in these alone are the same NLP (one build serves them all).
 VEHICLE_PARAM_FIELDS = ("E_b0", "dE_b_target")
 FIXED_START_PARAMS = ("v0", "y0", "phi0")
+#: A window's scalar parameters after the fixed start's (:func:`build_window_problem`):
+#: the caps on the fuel energy and the MGU-K-to-ES energy the window may use [J], the
+#: terminal value's slopes in speed [s per m/s] (from the speed ``v_ref`` [m/s]) and in
+#: the fuel used, the battery's change and the K2ES energy over the window [s/J].
+WINDOW_PARAMS = (
+    "E_f_cap", "E_K2ES_cap", "value_v", "v_ref", "value_E_f", "value_E_b", "value_E_K2ES"
+)
+#: A window's track data, parameters too: per step (ds [m], gamma [1/m], theta [rad],
+#: and with active aero the straight-mode share) then per node (y_min, y_max [m]).
+WINDOW_STEP_ARRAYS = ("ds", "gamma", "theta", "straight")
+WINDOW_NODE_ARRAYS = ("y_min", "y_max")
+#: A window problem's scalar parameters, in order (its arrays follow them).
+WINDOW_SCALARS = PARAM_NAMES + FIXED_START_PARAMS + WINDOW_PARAMS
 #: What a car's problem sees of each other car, at every node (its ``q``, in this order).
 OTHER_CAR_NODE_STATES = ("t", "y", "v")
 
@@ -242,13 +255,76 @@ def build_agent_problem(
     """Transcribe one car's OCP on ``mesh`` (the other cars ``others`` as symbols)."""
     if start not in ("flying", "fixed"):
         raise ValueError(f"start must be 'flying' or 'fixed', got {start!r}")
-    pr = params
-    n = int(mesh.s.size)
-    y_min, y_max = mesh.y_bounds(pr.w_car)
+    return _build(mesh, int(mesh.s.size), params, name, others, wake, collision, start)
 
-    par_names = PARAM_NAMES + (FIXED_START_PARAMS if start == "fixed" else ())
-    p_sym = ca.SX.sym(f"p_{name}", len(par_names))
-    par = dict(zip(par_names, ca.vertsplit(p_sym), strict=True))
+
+def build_window_problem(
+    n_nodes: int,
+    params: VehicleParams,
+    *,
+    name: str = "A",
+    others: Sequence[str] = (),
+    wake: bool = True,
+    collision: bool = True,
+) -> AgentProblem:
+    """One car's problem on an open stretch of ``n_nodes`` nodes whose track data are
+    parameters, so that one build serves every stretch of that many nodes (the
+    receding-horizon game, :mod:`f1_marl.games.horizon`).
+
+    The start is fixed (t_init, E_b0, v0, y0, phi0 as in a fixed start; E_f and E_K2ES
+    count from 0 at the window's start), the end free. The per-lap budgets become caps
+    on what the window may use (:data:`WINDOW_PARAMS`: E_f and E_K2ES at the end, and
+    ``dE_b_target`` the battery's least change over the window); the cost is the
+    window's time plus a terminal value linear in the end speed and the energies used
+    (``value_v * (v_end - v_ref) + value_E_f * E_f_end + ...`` [s]); the track
+    limits are constraint rows of the parameters y_min, y_max rather than bounds
+    (:data:`WINDOW_STEP_ARRAYS`, :data:`WINDOW_NODE_ARRAYS`).
+    """
+    if int(n_nodes) < 2:
+        raise ValueError(f"a window needs at least 2 nodes, got {n_nodes!r}")
+    return _build(None, int(n_nodes), params, name, others, wake, collision, "window")
+
+
+def _build(
+    mesh: Any,
+    n: int,
+    params: VehicleParams,
+    name: str,
+    others: Sequence[str],
+    wake: bool,
+    collision: bool,
+    start: str,
+) -> AgentProblem:
+    pr = params
+    window = start == "window"
+    active_aero = aero_modes_active(pr)
+    if window:
+        y_min = np.full(n, -np.inf)  # the limits are rows of parameters (below)
+        y_max = np.full(n, np.inf)
+    else:
+        y_min, y_max = mesh.y_bounds(pr.w_car)
+
+    par_names = PARAM_NAMES + (FIXED_START_PARAMS if start != "flying" else ())
+    if window:
+        par_names += WINDOW_PARAMS
+    n_arrays = 0
+    if window:
+        n_arrays = (n - 1) * (3 + int(active_aero)) + 2 * n
+    p_sym = ca.SX.sym(f"p_{name}", len(par_names) + n_arrays)
+    p_split = ca.vertsplit(p_sym)
+    par = dict(zip(par_names, p_split[: len(par_names)], strict=True))
+    if window:
+        arrays = p_split[len(par_names) :]
+        rows_of = {}
+        at = 0
+        for key in WINDOW_STEP_ARRAYS:
+            if key == "straight" and not active_aero:
+                continue
+            rows_of[key] = ca.horzcat(*arrays[at : at + n - 1])
+            at += n - 1
+        for key in WINDOW_NODE_ARRAYS:
+            rows_of[key] = ca.horzcat(*arrays[at : at + n])
+            at += n
 
     q_parts, other_slices, offset = [], {}, 0
     for other in others:
@@ -273,10 +349,11 @@ def build_agent_problem(
         "y": (y_min, y_max),
         "phi": (-pr.phi_max * ones, pr.phi_max * ones),
     }
-    node_bounds["E_f"][1][-1] = pr.E_f_max  # monotone budgets: bound the finish only
-    node_bounds["E_K2ES"][1][-1] = pr.E_K2ES_max
+    if not window:  # monotone budgets: bound the finish only (a window: rows, below)
+        node_bounds["E_f"][1][-1] = pr.E_f_max
+        node_bounds["E_K2ES"][1][-1] = pr.E_K2ES_max
     start_values = {"E_f": 0.0, "E_b": par["E_b0"], "t": par["t_init"], "E_K2ES": 0.0}
-    if start == "fixed":
+    if start != "flying":
         start_values.update(v=par["v0"], y=par["y0"], phi=par["phi0"])
 
     w_parts, lbw, ubw, where = [], [], [], []
@@ -328,21 +405,14 @@ def build_agent_problem(
             c_x, c_z = combine_reductions(cx_all), combine_reductions(cz_all)
 
     interval = interval_function(pr).map(n - 1)
-    straight = (
-        [ca.DM(aero_mask(mesh, pr)).T]
-        if aero_modes_active(pr)
-        else []
-    )
+    if window:
+        track_rows = [rows_of["ds"], rows_of["gamma"], rows_of["theta"]]
+        straight = [rows_of["straight"]] if active_aero else []
+    else:
+        track_rows = [ca.DM(mesh.ds).T, ca.DM(mesh.curvature).T, ca.DM(mesh.slope).T]
+        straight = [ca.DM(aero_mask(mesh, pr)).T] if active_aero else []
     defects, ineq = interval(
-        X[:, :-1],
-        U,
-        X[:, 1:],
-        ca.DM(mesh.ds).T,
-        ca.DM(mesh.curvature).T,
-        ca.DM(mesh.slope).T,
-        c_x[:, :-1],
-        c_z[:, :-1],
-        *straight,
+        X[:, :-1], U, X[:, 1:], *track_rows, c_x[:, :-1], c_z[:, :-1], *straight
     )
 
     g_rows: list[ca.SX] = []
@@ -367,6 +437,23 @@ def build_agent_problem(
         add_g("mguk_derating", ineq[5, :].T, -inf, 0.0)
     E_b_end = X[_ROW["E_b"], n - 1]
     add_g("battery_target", (E_b_end - par["E_b0"] - par["dE_b_target"]) / ENERGY_SCALE, 0.0, inf)
+    cost = X[_ROW["t"], n - 1] - par["t_init"]
+    if window:
+        y_free = X[_ROW["y"], 1:]
+        add_g("track_left", (y_free - rows_of["y_min"][1:]).T, 0.0, inf)
+        add_g("track_right", (y_free - rows_of["y_max"][1:]).T, -inf, 0.0)
+        add_g("fuel_cap", (X[_ROW["E_f"], n - 1] - par["E_f_cap"]) / ENERGY_SCALE, -inf, 0.0)
+        add_g(
+            "k2es_cap", (X[_ROW["E_K2ES"], n - 1] - par["E_K2ES_cap"]) / ENERGY_SCALE, -inf, 0.0
+        )
+        end = {key: X[_ROW[key], n - 1] for key in ("v", "E_f", "E_b", "E_K2ES")}
+        cost = (
+            cost
+            + par["value_v"] * (end["v"] - par["v_ref"])
+            + par["value_E_f"] * end["E_f"]
+            + par["value_E_b"] * (end["E_b"] - par["E_b0"])
+            + par["value_E_K2ES"] * end["E_K2ES"]
+        )
     if collision:
         # A node whose margin does not depend on this car's variables (node 0 of a fixed
         # or common start: both cars' t and y there are parameters) is no constraint of
@@ -394,7 +481,7 @@ def build_agent_problem(
         others=other_slices,
         X=X,
         U=U,
-        J=X[_ROW["t"], n - 1] - par["t_init"],
+        J=cost,
         h=ca.vec(defects),
         g=ca.vertcat(*g_rows),
         lbg=np.concatenate(lbg),

@@ -1,7 +1,7 @@
 """The ``"plan"`` action map: bounded residuals around each car's optimal solo plan.
 
 The reference of a learner car is its solo optimum in the scenario (the OCP solution
-that the ``single`` spec replays, :func:`f1_marl.drivers.specs.replayed_solution`,
+that the ``single`` spec replays, :func:`f1_marl.drivers.solutions.replayed_solution`,
 solved once and cached; here for a car ``2 PLAN_EDGE_MARGIN_M`` wider, so that the plan
 keeps that margin to the track limits). A tracker drives it in the env's physical
 controls (``F1VecEnv(learner_mode="physical")``):
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from f1_marl.drivers.specs import replayed_solution
+from f1_marl.drivers.solutions import replayed_solution
 from f1_marl.errors import F1MarlError
 from f1_marl.ocp.car_solver import resolve_start
 from f1_marl.ocp.solution import Solution

@@ -1,0 +1,273 @@
+"""Closed-loop drivers by receding horizon (docs/closed-loop.md): ``mpc-nash`` re-solves
+the Nash game of the cars over the next H metres from the race's current state every K
+metres and drives the first K metres of its own strategy; ``mpc`` does the same with
+the other cars as obstacles at constant speed (the single-car baseline).
+
+What a driver observes (``info`` of :class:`~f1_marl.env.F1RacingEnv`): its own full
+state; of each other car its time gap and lateral gap (``gaps``), speed and heading
+(``observed``). The other cars' battery and lap budgets are not observed: they are taken
+from their solo plans at the same node.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from f1_marl.drivers.solutions import replayed_solution
+from f1_marl.errors import F1MarlError
+from f1_marl.games.horizon import (
+    CarNow,
+    CarPlan,
+    WindowResult,
+    node_tyv,
+    constant_speed,
+    estimated_now,
+    plan_guess,
+    seen_by,
+    shifted_guess,
+    solve_window_nash,
+    solve_window_single,
+    steps_for,
+    window_at,
+    window_builds,
+)
+from f1_marl.ocp.car_solver import CarSolver
+from f1_marl.scenario import Scenario
+
+Progress = Callable[[str], None]
+
+#: The options of ``mpc-nash:KEY=VALUE,...`` and ``mpc:...``: name -> (default, what).
+MPC_OPTIONS: dict[str, tuple[float, str]] = {
+    "H": (600.0, "horizon [m] (cut at the line)"),
+    "every": (50.0, "re-plan step [m]"),
+    "sweeps": (4.0, "best-response sweeps before the stacked KKT stage (mpc-nash)"),
+    "tol": (1e-3, "equilibrium tolerance of the sweeps [s] (x100 in m and m/s)"),
+    "max_solve_s": (5.0, "IPOPT's wall-time limit per solve [s] (late: the fallback)"),
+}
+
+
+class MpcOptionError(F1MarlError, ValueError):
+    """A receding-horizon driver's options are malformed or out of range."""
+
+
+def parse_mpc_options(spec: str, arg: str, track_length_m: float) -> dict[str, float]:
+    """The options of a spec ``mpc-nash:H=800,every=50`` (defaults for those not given),
+    checked: known names, numbers, 0 < every <= H <= the lap, sweeps >= 1."""
+    out = {key: default for key, (default, _) in MPC_OPTIONS.items()}
+    for item in filter(None, (part.strip() for part in arg.split(","))):
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or key not in MPC_OPTIONS:
+            raise MpcOptionError(
+                f"policy spec {spec!r}: {item!r} is not KEY=VALUE with KEY one of "
+                f"{list(MPC_OPTIONS)}"
+            )
+        try:
+            number = float(value)
+        except ValueError:
+            raise MpcOptionError(f"policy spec {spec!r}: {key}={value!r} is not a number") from None
+        if not np.isfinite(number) or number <= 0:
+            raise MpcOptionError(f"policy spec {spec!r}: {key} must be a number > 0, got {value!r}")
+        out[key] = number
+    if out["H"] > track_length_m:
+        raise MpcOptionError(
+            f"policy spec {spec!r}: H={out['H']:g} m is longer than the lap "
+            f"({track_length_m:.0f} m)"
+        )
+    if out["every"] > out["H"]:
+        raise MpcOptionError(
+            f"policy spec {spec!r}: every={out['every']:g} m must not exceed H={out['H']:g} m"
+        )
+    if out["sweeps"] != int(out["sweeps"]):
+        raise MpcOptionError(f"policy spec {spec!r}: sweeps must be a whole number")
+    return out
+
+
+def solo_plans(scenario: Scenario, progress: Progress | None = None) -> dict[str, CarPlan]:
+    """Every car's solo optimum on the scenario (the ``single`` replay's solution,
+    stored or cached), with its costates; a solution without multipliers is solved
+    again from itself."""
+    plans = {}
+    for car in scenario.car_names:
+        solution = replayed_solution("single", "", car, scenario, progress=progress)
+        assert solution is not None
+        plan = solution.car(car)
+        if plan.lam_g is None:
+            solver = CarSolver(solution.scenario, car)
+            plan, result = solver.solve(start=solver.start_from(plan, with_multipliers=False))
+            if not result.success:
+                raise F1MarlError(
+                    f"car {car!r}: its solo optimum did not converge again ({result.status}); "
+                    "the receding-horizon driver needs its costates"
+                )
+        plans[car] = CarPlan.of(plan)
+    return plans
+
+
+@dataclass
+class DriverFigures:
+    """What a receding-horizon driver did: re-plans, fallbacks (a failed or late solve;
+    by kind: ``previous`` plan kept, solo ``plan`` controls), the solves' wall times
+    [s], the stacked KKT stages it needed, the games that failed (then the car's own
+    window against the game's last prediction of the others is solved instead) and
+    the window sizes [nodes] it used."""
+
+    replans: int = 0
+    fallbacks: int = 0
+    fallback_kinds: dict[str, int] | None = None
+    solve_s: list[float] | None = None
+    kkt_stages: int = 0
+    game_failures: int = 0
+    window_nodes: list[int] | None = None
+
+    def __post_init__(self) -> None:
+        self.fallback_kinds = self.fallback_kinds or {"previous": 0, "plan": 0}
+        self.solve_s = self.solve_s or []
+        self.window_nodes = self.window_nodes or []
+
+    def report(self, horizon_m: float, every_m: float) -> dict[str, Any]:
+        """The figures as the evaluation JSON holds them."""
+        times = np.asarray(self.solve_s, float)
+        stats = (
+            {"median": float(np.median(times)), "p95": float(np.percentile(times, 95)),
+             "max": float(times.max())}
+            if times.size else {"median": None, "p95": None, "max": None}
+        )
+        return {
+            "replans": self.replans,
+            "fallbacks": self.fallbacks,
+            "fallback_kinds": dict(self.fallback_kinds),
+            "solve_s": stats,
+            "kkt_stages": self.kkt_stages,
+            "game_failures": self.game_failures,
+            "horizon_m": horizon_m,
+            "every_m": every_m,
+            "window_nodes_max": max(self.window_nodes, default=0),
+        }
+
+
+class RecedingHorizonPolicy:
+    """The ``mpc-nash`` (``game=True``) or ``mpc`` driver of car ``car`` (physical
+    actions): re-plans at the first node of a race and every ``every`` metres, applies
+    its window's controls between re-plans; when a solve fails or runs late it keeps
+    the previous window's controls while they last, else the solo plan's, and re-plans
+    at the next node (each counted in :attr:`figures`)."""
+
+    action_mode = "physical"
+
+    def __init__(self, scenario: Scenario, car: str, *, game: bool,
+                 options: Mapping[str, float], plans: Mapping[str, CarPlan]) -> None:
+        self.scenario = scenario
+        self.car = car
+        self.game = game
+        self.options = dict(options)
+        self.mesh = scenario.mesh()
+        self.steps = steps_for(self.options["H"], self.mesh)
+        self.every = max(1, min(self.steps, int(round(self.options["every"] / np.mean(self.mesh.ds)))))
+        self.builds = window_builds(scenario, self.options["max_solve_s"])
+        self.plans = dict(plans)
+        self.figures = DriverFigures()
+        self._window: WindowResult | None = None
+        self._due = 0
+        self._lap = -1
+        self._E_b_lap_start = 0.0
+
+    def report(self) -> dict[str, Any]:
+        """The driver's figures for the evaluation JSON (:class:`DriverFigures`)."""
+        return self.figures.report(self.options["H"], self.options["every"])
+
+    def __call__(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Controls [SI] for the interval from node ``info["node"]``."""
+        k, lap = int(info["node"]), int(info["lap"])
+        if k == 0 and lap == 0:  # a new race
+            self._window, self._due, self._lap = None, 0, -1
+        if lap != self._lap:
+            self._lap, self._E_b_lap_start = lap, float(info["state"]["E_b"])
+        if k >= self._due:
+            self._replan(k, info)
+        return self._controls(k)
+
+    def _controls(self, k: int) -> np.ndarray:
+        win = self._window
+        if win is not None and win.window.k0 <= k < win.window.k_end:
+            return win.cars[self.car].controls[:, k - win.window.k0].copy()
+        return self.plans[self.car].solution.controls[:, k].copy()
+
+    def _now(self, info: Mapping[str, Any]) -> dict[str, CarNow]:
+        x = info["state"]
+        k = int(info["node"])
+        nows = {self.car: CarNow(x["t"], x["v"], x["y"], x["phi"], x["E_b"], x["E_f"],
+                                 x["E_K2ES"], self._E_b_lap_start)}
+        for other in self.scenario.car_names:
+            if other == self.car:
+                continue
+            gap = info["gaps"].get(other)
+            seen = info.get("observed", {}).get(other)
+            if gap is None or seen is None:
+                nows[other] = None  # not racing: far behind, out of every ellipse
+                continue
+            nows[other] = estimated_now(
+                self.plans[other], k, x["t"] - gap[0], seen["v"], x["y"] - gap[1], seen["phi"]
+            )
+        return nows
+
+    def _replan(self, k: int, info: Mapping[str, Any]) -> None:
+        window = window_at(k, self.steps, self.mesh.n)
+        nows = self._now(info)
+        previous = self._window  # the last window that converged (guesses, multipliers)
+        guesses = {}
+        for n, now in nows.items():
+            if now is None:
+                continue
+            if previous is not None and n in previous.cars:
+                guesses[n] = shifted_guess(previous.cars[n], previous.window.k0,
+                                           self.plans[n], window, now)
+            else:
+                guesses[n] = plan_guess(self.plans[n], window, now)
+        t0 = time.perf_counter()
+        racing = [n for n, now in nows.items() if now is not None]
+        if self.game and len(racing) == len(nows) and len(racing) > 1:
+            result = solve_window_nash(
+                self.builds, window, nows, self.plans, guesses, previous=previous,
+                sweeps=int(self.options["sweeps"]), tol=self.options["tol"],
+            )
+            self.figures.kkt_stages += int(result.kkt)
+            if not result.success:  # the game failed: the car's own window, the others
+                # as the game's last prediction of them
+                self.figures.game_failures += 1
+                predicted = {n: node_tyv(guesses[n]) for n in racing}
+                result = solve_window_single(
+                    self.builds, self.car, window, nows[self.car], self.plans[self.car],
+                    seen_by(self.car, nows, window, predicted), guesses[self.car],
+                    previous=previous,
+                )
+        else:
+            predicted = {
+                n: constant_speed(now, self.mesh, window)
+                for n, now in nows.items() if now is not None and n != self.car
+            }
+            result = solve_window_single(
+                self.builds, self.car, window, nows[self.car], self.plans[self.car],
+                seen_by(self.car, nows, window, predicted), guesses[self.car],
+                previous=previous,
+            )
+        elapsed = time.perf_counter() - t0
+        self.figures.replans += 1
+        self.figures.solve_s.append(elapsed)
+        self.figures.window_nodes.append(window.n_nodes)
+        late = elapsed > self.options["max_solve_s"]
+        if result.success and not late:
+            self._window = result
+            self._due = k + self.every
+            return
+        self.figures.fallbacks += 1
+        keeps = self._window is not None and k < self._window.window.k_end
+        self.figures.fallback_kinds["previous" if keeps else "plan"] += 1
+        if not keeps:
+            self._window = None
+        self._due = k + 1
