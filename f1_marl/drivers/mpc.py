@@ -23,12 +23,14 @@ from f1_marl.errors import F1MarlError
 from f1_marl.games.horizon import (
     CarNow,
     CarPlan,
+    Window,
     WindowResult,
-    node_tyv,
+    absent,
     constant_speed,
     estimated_now,
+    keep_clear,
+    node_tyv,
     plan_guess,
-    seen_by,
     shifted_guess,
     solve_window_nash,
     solve_window_single,
@@ -48,7 +50,17 @@ MPC_OPTIONS: dict[str, tuple[float, str]] = {
     "sweeps": (4.0, "best-response sweeps before the stacked KKT stage (mpc-nash)"),
     "tol": (1e-3, "equilibrium tolerance of the sweeps [s] (x100 in m and m/s)"),
     "max_solve_s": (5.0, "IPOPT's wall-time limit per solve [s] (late: the fallback)"),
+    "margin": (0.1, "track limits narrowed by this much in the windows [m] (>= 0)"),
 }
+#: options that may be 0
+_MAY_BE_ZERO = ("margin",)
+
+
+#: steps before the line under which a window that reaches the line is driven to its
+#: end rather than re-solved: a window of a few steps with a free end has no reason to
+#: keep the car's heading (measured on an 80-node compact lap: the car swung 30 m across
+#: in the last 3 steps of re-plans)
+MIN_WINDOW_STEPS = 8
 
 
 class MpcOptionError(F1MarlError, ValueError):
@@ -71,8 +83,11 @@ def parse_mpc_options(spec: str, arg: str, track_length_m: float) -> dict[str, f
             number = float(value)
         except ValueError:
             raise MpcOptionError(f"policy spec {spec!r}: {key}={value!r} is not a number") from None
-        if not np.isfinite(number) or number <= 0:
-            raise MpcOptionError(f"policy spec {spec!r}: {key} must be a number > 0, got {value!r}")
+        if not np.isfinite(number) or number < 0 or (number == 0 and key not in _MAY_BE_ZERO):
+            least = ">= 0" if key in _MAY_BE_ZERO else "> 0"
+            raise MpcOptionError(
+                f"policy spec {spec!r}: {key} must be a number {least}, got {value!r}"
+            )
         out[key] = number
     if out["H"] > track_length_m:
         raise MpcOptionError(
@@ -124,11 +139,13 @@ class DriverFigures:
     kkt_stages: int = 0
     game_failures: int = 0
     window_nodes: list[int] | None = None
+    fallback_nodes: list[int] | None = None
 
     def __post_init__(self) -> None:
         self.fallback_kinds = self.fallback_kinds or {"previous": 0, "plan": 0}
         self.solve_s = self.solve_s or []
         self.window_nodes = self.window_nodes or []
+        self.fallback_nodes = self.fallback_nodes or []
 
     def report(self, horizon_m: float, every_m: float) -> dict[str, Any]:
         """The figures as the evaluation JSON holds them."""
@@ -148,6 +165,7 @@ class DriverFigures:
             "horizon_m": horizon_m,
             "every_m": every_m,
             "window_nodes_max": max(self.window_nodes, default=0),
+            "fallback_nodes": list(self.fallback_nodes),
         }
 
 
@@ -168,7 +186,8 @@ class RecedingHorizonPolicy:
         self.options = dict(options)
         self.mesh = scenario.mesh()
         self.steps = steps_for(self.options["H"], self.mesh)
-        self.every = max(1, min(self.steps, int(round(self.options["every"] / np.mean(self.mesh.ds)))))
+        every = int(round(self.options["every"] / float(np.mean(self.mesh.ds))))
+        self.every = max(1, min(self.steps, every))
         self.builds = window_builds(scenario, self.options["max_solve_s"])
         self.plans = dict(plans)
         self.figures = DriverFigures()
@@ -188,7 +207,10 @@ class RecedingHorizonPolicy:
             self._window, self._due, self._lap = None, 0, -1
         if lap != self._lap:
             self._lap, self._E_b_lap_start = lap, float(info["state"]["E_b"])
-        if k >= self._due:
+        win = self._window
+        covered = win is not None and win.window.k0 <= k < win.window.k_end
+        last_stretch = self.mesh.n - 1 - k < MIN_WINDOW_STEPS
+        if k >= self._due and not (covered and last_stretch):
             self._replan(k, info)
         return self._controls(k)
 
@@ -216,6 +238,16 @@ class RecedingHorizonPolicy:
             )
         return nows
 
+    def _predicted(self, nows: Mapping[str, CarNow | None], window: Window,
+                   predict: Callable[[str], tuple[np.ndarray, ...]]) -> dict[str, tuple]:
+        """The other cars' (t, y, v) on the window: ``predict(name)`` for those racing,
+        far behind (:func:`~f1_marl.games.horizon.absent`) for the others."""
+        mine = nows[self.car]
+        return {
+            n: absent(mine, window) if now is None else predict(n)
+            for n, now in nows.items() if n != self.car
+        }
+
     def _replan(self, k: int, info: Mapping[str, Any]) -> None:
         window = window_at(k, self.steps, self.mesh.n)
         nows = self._now(info)
@@ -235,26 +267,24 @@ class RecedingHorizonPolicy:
             result = solve_window_nash(
                 self.builds, window, nows, self.plans, guesses, previous=previous,
                 sweeps=int(self.options["sweeps"]), tol=self.options["tol"],
+                track_margin=self.options["margin"],
             )
             self.figures.kkt_stages += int(result.kkt)
             if not result.success:  # the game failed: the car's own window, the others
                 # as the game's last prediction of them
                 self.figures.game_failures += 1
-                predicted = {n: node_tyv(guesses[n]) for n in racing}
                 result = solve_window_single(
                     self.builds, self.car, window, nows[self.car], self.plans[self.car],
-                    seen_by(self.car, nows, window, predicted), guesses[self.car],
-                    previous=previous,
+                    self._predicted(nows, window, lambda n: node_tyv(guesses[n])),
+                    guesses[self.car], previous=previous, clear=keep_clear(self.car, nows),
+                    track_margin=self.options["margin"],
                 )
         else:
-            predicted = {
-                n: constant_speed(now, self.mesh, window)
-                for n, now in nows.items() if now is not None and n != self.car
-            }
             result = solve_window_single(
                 self.builds, self.car, window, nows[self.car], self.plans[self.car],
-                seen_by(self.car, nows, window, predicted), guesses[self.car],
-                previous=previous,
+                self._predicted(nows, window, lambda n: constant_speed(nows[n], self.mesh, window)),
+                guesses[self.car], previous=previous, clear=keep_clear(self.car, nows),
+                track_margin=self.options["margin"],
             )
         elapsed = time.perf_counter() - t0
         self.figures.replans += 1
@@ -266,6 +296,7 @@ class RecedingHorizonPolicy:
             self._due = k + self.every
             return
         self.figures.fallbacks += 1
+        self.figures.fallback_nodes.append(k)
         keeps = self._window is not None and k < self._window.window.k_end
         self.figures.fallback_kinds["previous" if keeps else "plan"] += 1
         if not keeps:

@@ -141,21 +141,38 @@ def steps_for(horizon_m: float, mesh: object) -> int:
     return max(2, int(round(horizon_m / float(np.mean(mesh.ds)))))
 
 
+#: share of a battery shortfall (against the plan's path to the lap's target) that one
+#: window must make up
+RECOVER_SHARE = 0.5
+#: nodes over which a window's track margin grows from 0 at its start to its full
+#: width (the start is where the car is, perhaps on the limit)
+MARGIN_NODES = 4
+
+
 def window_values(
-    mesh: object, window: Window, params: VehicleParams, now: CarNow, plan: CarPlan
+    mesh: object, window: Window, params: VehicleParams, now: CarNow, plan: CarPlan,
+    track_margin: float = 0.0,
 ) -> np.ndarray:
     """The parameter vector of one car's window problem
     (:func:`~f1_marl.ocp.transcription.build_window_problem`): the start ``now``; a
     window that ends at the line has the lap's budgets left (fuel, K2ES, the battery
     target) and no terminal value, one that ends before it the fuel and K2ES the lap
     has left as caps and the plan's costates at its end as the value of its end speed
-    and energies (no battery target there: the battery's worth is in its value)."""
+    and energies; both a battery floor at the end: what the plan's rest of the lap
+    needs to meet the target (less :data:`RECOVER_SHARE` of a shortfall).
+    ``track_margin`` [m] narrows the track limits from both sides (from
+    :data:`MARGIN_NODES` on): a plan that rides the limits leaves them in the env at the
+    first deviation from what it predicted of the other cars."""
     k0, k1 = window.k0, window.k_end
     at_line = k1 == mesh.n - 1
-    if at_line:
-        E_b_end_min = now.E_b_lap_start + params.dE_b_target
-    else:  # a row that never binds (E_b >= 0 is a bound already)
-        E_b_end_min = -1.0e6
+    E_b = plan.state("E_b")
+    # The battery the plan's rest of the lap needs to meet the target (the plan's slack
+    # at the line may be used); a car short of that by more than its plan's window
+    # makes up is asked for half the shortfall per window (all of it may not be
+    # reachable in one window, and an infeasible window drives nothing).
+    needed = now.E_b_lap_start + params.dE_b_target - (E_b[-1] - E_b[k1])
+    on_plan = now.E_b + (E_b[k1] - E_b[k0])
+    E_b_end_min = needed if needed <= on_plan else on_plan + RECOVER_SHARE * (needed - on_plan)
     values = {key: 0.0 if at_line else float(plan.value[key][k1]) for key in VALUED_STATES}
     scalars = {
         "t_init": now.t,
@@ -177,7 +194,8 @@ def window_values(
     if aero_modes_active(params):
         arrays.append(aero_mask(mesh, params)[steps])
     y_min, y_max = mesh.y_bounds(params.w_car)
-    arrays += [y_min[k0 : k1 + 1], y_max[k0 : k1 + 1]]
+    inset = track_margin * np.minimum(np.arange(window.n_nodes) / MARGIN_NODES, 1.0)
+    arrays += [y_min[k0 : k1 + 1] + inset, y_max[k0 : k1 + 1] - inset]
     return np.concatenate([[scalars[k] for k in WINDOW_SCALARS], *arrays])
 
 
@@ -287,26 +305,21 @@ def absent(now: CarNow, window: Window) -> tuple[np.ndarray, ...]:
     return np.full(n, now.t + ABSENT_GAP_S), np.zeros(n), np.full(n, now.v)
 
 
-def seen_by(car: str, nows: Mapping[str, CarNow | None], window: Window,
-            predicted: Mapping[str, tuple[np.ndarray, ...]]) -> dict[str, tuple[np.ndarray, ...]]:
-    """What car ``car``'s response on a window takes as the other cars' (t, y, v): the
-    predictions of those that start the window ahead of it (or level), and the cars
-    behind it as :func:`absent`. A car behind makes no wake for this one, and keeping
-    clear is the car behind's part (as the sporting rules have it): with a prediction
-    of the car behind held fixed, the car ahead's response is infeasible wherever that
-    prediction runs into it (a car behind predicted to brake later than the car ahead
-    can). A fixed point of such responses is an equilibrium of the game in which every
-    car keeps clear of every other (the leader's constraints hold at it, and its
-    response is optimal without them, so with them too)."""
+def keep_clear(car: str, nows: Mapping[str, CarNow | None]) -> dict[str, float]:
+    """Which other cars car ``car``'s response keeps clear of (1) or not (0): those that
+    start the window ahead of it or level. Keeping clear is the car behind's part (as
+    the sporting rules have it): with a prediction of the car behind held fixed, the car
+    ahead's response is infeasible wherever that prediction runs into it (a car behind
+    predicted to brake later than the car ahead can). The car behind's wake still acts
+    on it (it may pass within the window). A fixed point of such responses is an
+    equilibrium of the game in which every car keeps clear of every other: each car's
+    rows hold there (the pair's rows are the same inequality), and a response optimal
+    without some rows is optimal with them."""
     mine = nows[car]
-    out = {}
-    for other in nows:
-        if other == car:
-            continue
-        now = nows[other]
-        ahead = now is not None and other in predicted and now.t <= mine.t
-        out[other] = predicted[other] if ahead else absent(mine, window)
-    return out
+    return {
+        other: float(now is None or now.t <= mine.t)
+        for other, now in nows.items() if other != car
+    }
 
 
 # --- warm starts: the previous window's primal-dual point, shifted -------------------
@@ -430,10 +443,14 @@ class WindowResponse:
 
     def solve(self, values: np.ndarray, others: Mapping[str, tuple[np.ndarray, ...]],
               guess: np.ndarray, duals: tuple[np.ndarray, np.ndarray] | None = None,
+              clear: Mapping[str, float] | None = None,
               ) -> tuple[CarSolution, NlpResult]:
-        """Solve from ``guess`` (13, n) for window parameters ``values`` and the other
-        cars' (t, y, v) at the nodes; with ``duals`` (lam_x, lam_g) IPOPT's warm start,
-        cold from the same point if that fails."""
+        """Solve from ``guess`` (13, n) for window parameters ``values``
+        (:func:`window_values`) and the other cars' (t, y, v) at the nodes, keeping
+        clear of those ``clear`` gives 1 (default: all); with ``duals`` (lam_x, lam_g)
+        IPOPT's warm start, cold from the same point if that fails."""
+        clear = clear or {}
+        values = np.concatenate([values, [float(clear.get(o, 1.0)) for o in self.others]])
         X, U = _unstack(guess)
         pr = self.problem
         w0 = np.clip(pack_variables(pr, X, U), pr.lbw, pr.ubw)
@@ -488,8 +505,10 @@ class HorizonGame(GameNLP):
         }
 
     def set_values(self, values: Mapping[str, np.ndarray]) -> None:
-        """Every car's window parameters (:func:`window_values`)."""
-        self._values = {n: np.asarray(values[n], float) for n in self.names}
+        """Every car's window parameters (:func:`window_values`; in the game every car
+        keeps clear of every other)."""
+        ones = np.ones(len(self.names) - 1)
+        self._values = {n: np.concatenate([values[n], ones]) for n in self.names}
 
     def param_vector(self, eps: float, leader_bound: float = np.inf,
                      weight: float = 1.0) -> np.ndarray:
@@ -570,6 +589,7 @@ def solve_window_nash(
     sweeps: int = 4,
     tol: float = 1e-4,
     eps: float = WINDOW_EPS,
+    track_margin: float = 0.0,
 ) -> WindowResult:
     """The Nash game on ``window`` from the cars' states ``nows``.
 
@@ -585,7 +605,8 @@ def solve_window_nash(
     t0 = time.perf_counter()
     names = sorted(scenario.car_names, key=lambda n: nows[n].t)
     values = {
-        n: window_values(mesh, window, scenario.car(n).params, nows[n], plans[n]) for n in names
+        n: window_values(mesh, window, scenario.car(n).params, nows[n], plans[n], track_margin)
+        for n in names
     }
     current = {n: np.asarray(guesses[n], float) for n in names}
     duals: dict[str, tuple[np.ndarray, np.ndarray] | None] = dict.fromkeys(names)
@@ -596,12 +617,12 @@ def solve_window_nash(
             duals[n] = builds.response(n, window.n_nodes).shifted_duals(old, previous.cars[n], d)
     cars: dict[str, CarSolution] = {}
     iterations, status, done, sweep = 0, "not solved", False, 0
-    for sweep in range(1, sweeps + 1):
+    for sweep in range(1, sweeps + 1):  # noqa: B007 (the count is reported)
         change = 0.0
         for n in names:
-            others = seen_by(n, nows, window, {o: node_tyv(current[o]) for o in names})
+            others = {o: node_tyv(current[o]) for o in names if o != n}
             car, result = builds.response(n, window.n_nodes).solve(
-                values[n], others, current[n], duals[n]
+                values[n], others, current[n], duals[n], keep_clear(n, nows)
             )
             iterations += result.iterations
             status = result.status
@@ -616,10 +637,10 @@ def solve_window_nash(
                 break
             continue
         break  # a response failed
-    if done:
-        return WindowResult(window, cars, True, status, time.perf_counter() - t0, iterations, sweep)
-    if len(cars) < len(names):
-        return WindowResult(window, cars, False, status, time.perf_counter() - t0, iterations, sweep)
+    if done or len(cars) < len(names):  # an equilibrium, or a response that failed
+        return WindowResult(
+            window, cars, done, status, time.perf_counter() - t0, iterations, sweep
+        )
     game = builds.game(window.n_nodes)
     game.set_values(values)
     kkt_cars, stages, result = run_stages(game, cars, (eps,))
@@ -650,19 +671,24 @@ def solve_window_single(
     guess: np.ndarray,
     *,
     previous: WindowResult | None = None,
+    clear: Mapping[str, float] | None = None,
+    track_margin: float = 0.0,
 ) -> WindowResult:
     """Car ``car``'s optimum on ``window`` with the other cars' (t, y, v) at the nodes
-    given (fixed obstacles): the single-car receding horizon (warm started with the
-    multipliers of a converged ``previous`` window, shifted)."""
+    given (fixed obstacles; kept clear of where ``clear`` says 1, default all): the
+    single-car receding horizon (warm started with the multipliers of a converged
+    ``previous`` window, shifted)."""
     scenario = builds.scenario
     t0 = time.perf_counter()
-    values = window_values(scenario.mesh(), window, scenario.car(car).params, now, plan)
+    values = window_values(
+        scenario.mesh(), window, scenario.car(car).params, now, plan, track_margin
+    )
     response = builds.response(car, window.n_nodes)
     duals = None
     if previous is not None and previous.success and car in previous.cars:
         old = builds.response(car, previous.window.n_nodes)
         duals = response.shifted_duals(old, previous.cars[car], window.k0 - previous.window.k0)
-    solution, result = response.solve(values, others, guess, duals)
+    solution, result = response.solve(values, others, guess, duals, clear)
     return WindowResult(
         window, {car: solution}, bool(result.success), result.status,
         time.perf_counter() - t0, result.iterations, 1,
@@ -681,7 +707,7 @@ __all__ = [
     "estimated_now",
     "node_tyv",
     "plan_guess",
-    "seen_by",
+    "keep_clear",
     "shifted_guess",
     "solve_window_nash",
     "solve_window_single",

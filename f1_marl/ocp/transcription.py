@@ -73,6 +73,9 @@ WINDOW_PARAMS = (
 #: and with active aero the straight-mode share) then per node (y_min, y_max [m]).
 WINDOW_STEP_ARRAYS = ("ds", "gamma", "theta", "straight")
 WINDOW_NODE_ARRAYS = ("y_min", "y_max")
+#: What a keep-clear switch of 0 adds to a window's collision margins (margins are
+#: O(1) where they bind: the ellipse's (gap/semi-axis)^2 sum minus 1).
+KEEP_CLEAR_OFF = 1.0e3
 #: A window problem's scalar parameters, in order (its arrays follow them).
 WINDOW_SCALARS = PARAM_NAMES + FIXED_START_PARAMS + WINDOW_PARAMS
 #: What a car's problem sees of each other car, at every node (its ``q``, in this order).
@@ -278,7 +281,9 @@ def build_window_problem(
     window's time plus a terminal value linear in the end speed and the energies used
     (``value_v * (v_end - v_ref) + value_E_f * E_f_end + ...`` [s]); the track
     limits are constraint rows of the parameters y_min, y_max rather than bounds
-    (:data:`WINDOW_STEP_ARRAYS`, :data:`WINDOW_NODE_ARRAYS`).
+    (:data:`WINDOW_STEP_ARRAYS`, :data:`WINDOW_NODE_ARRAYS`); last, one switch per
+    other car (1: keep clear of it, 0: its collision rows lifted by
+    :data:`KEEP_CLEAR_OFF`; its wake still acts).
     """
     if int(n_nodes) < 2:
         raise ValueError(f"a window needs at least 2 nodes, got {n_nodes!r}")
@@ -308,8 +313,8 @@ def _build(
     if window:
         par_names += WINDOW_PARAMS
     n_arrays = 0
-    if window:
-        n_arrays = (n - 1) * (3 + int(active_aero)) + 2 * n
+    if window:  # the track's arrays, then one keep-clear switch per other car
+        n_arrays = (n - 1) * (3 + int(active_aero)) + 2 * n + len(others)
     p_sym = ca.SX.sym(f"p_{name}", len(par_names) + n_arrays)
     p_split = ca.vertsplit(p_sym)
     par = dict(zip(par_names, p_split[: len(par_names)], strict=True))
@@ -325,6 +330,7 @@ def _build(
         for key in WINDOW_NODE_ARRAYS:
             rows_of[key] = ca.horzcat(*arrays[at : at + n])
             at += n
+        keep_clear = dict(zip(others, arrays[at:], strict=True))
 
     q_parts, other_slices, offset = [], {}, 0
     for other in others:
@@ -463,6 +469,9 @@ def _build(
         w_all = ca.vertcat(*w_parts)
         for other, margin in zip(others, margins, strict=True):
             depends = np.array(ca.which_depends(margin, w_all, 1, True), dtype=bool)
+            if window:  # switch 0 lifts the row far from binding (a response that
+                # leaves keeping clear to the car behind, f1_marl.games.horizon.keep_clear)
+                margin = margin + KEEP_CLEAR_OFF * (1 - keep_clear[other])
             add_g(f"collision_{other}", margin[np.flatnonzero(depends).tolist()], 0.0, inf)
 
     return AgentProblem(
