@@ -118,7 +118,7 @@ def test_bad_options_are_spec_errors(coarse, spec) -> None:
 
 
 def test_mpc_nash_finishes_a_race_and_reports_its_solves(coarse) -> None:
-    drivers = resolve_all({"A": "mpc-nash:H=400,every=100", "B": "mpc-nash:H=400,every=100"}, coarse)
+    drivers = resolve_all({"A": "mpc-nash:H=400", "B": "mpc-nash:H=400"}, coarse)
     out = evaluate_drivers(drivers, coarse, episodes=1, seed=3, reference=False)
     for car in ("A", "B"):
         entry = out["cars"][car]
@@ -141,3 +141,10 @@ def test_a_failed_solve_takes_the_fallback_and_is_counted(coarse, monkeypatch) -
     entry = out["cars"]["A"]
     assert entry["fallbacks"] == entry["replans"] > 0
     assert entry["fallback_kinds"]["plan"] == entry["fallbacks"]  # no window ever held
+
+
+def test_the_closed_loop_drivers_are_not_batched_opponents(coarse) -> None:
+    from f1_marl.drivers.specs import batched_drivers
+
+    with pytest.raises(PolicySpecError, match="mpc-nash drives one race at a time"):
+        batched_drivers({"A": "mpc-nash"}, coarse)

@@ -49,18 +49,21 @@ MPC_OPTIONS: dict[str, tuple[float, str]] = {
     "every": (50.0, "re-plan step [m]"),
     "sweeps": (4.0, "best-response sweeps before the stacked KKT stage (mpc-nash)"),
     "tol": (1e-3, "equilibrium tolerance of the sweeps [s] (x100 in m and m/s)"),
-    "max_solve_s": (5.0, "IPOPT's wall-time limit per solve [s] (late: the fallback)"),
+    "max_solve_s": (5.0, "IPOPT's wall-time limit per solve [s]"),
+    "late_s": (5.0, "a re-plan that takes longer is late: the fallback [s]"),
     "margin": (0.1, "track limits narrowed by this much in the windows [m] (>= 0)"),
+    "kkt": (1.0, "1: the stacked KKT stage when the sweeps do not converge; 0: the fallback"),
+    "clear": (0.3, "collision ellipse widened by sqrt(1 + clear) in the windows (>= 0)"),
 }
 #: options that may be 0
-_MAY_BE_ZERO = ("margin",)
+_MAY_BE_ZERO = ("margin", "clear", "kkt")
 
 
 #: steps before the line under which a window that reaches the line is driven to its
-#: end rather than re-solved: a window of a few steps with a free end has no reason to
-#: keep the car's heading (measured on an 80-node compact lap: the car swung 30 m across
-#: in the last 3 steps of re-plans)
-MIN_WINDOW_STEPS = 8
+#: end rather than re-solved (a window of one or two steps with a free end has no
+#: reason to keep the car's heading; more steps than this drive open loop for longer:
+#: with 8 on an 80-node lap, 290 m, a car left the track at the line)
+MIN_WINDOW_STEPS = 3
 
 
 class MpcOptionError(F1MarlError, ValueError):
@@ -100,6 +103,8 @@ def parse_mpc_options(spec: str, arg: str, track_length_m: float) -> dict[str, f
         )
     if out["sweeps"] != int(out["sweeps"]):
         raise MpcOptionError(f"policy spec {spec!r}: sweeps must be a whole number")
+    if out["kkt"] not in (0.0, 1.0):
+        raise MpcOptionError(f"policy spec {spec!r}: kkt must be 0 or 1")
     return out
 
 
@@ -192,6 +197,7 @@ class RecedingHorizonPolicy:
         self.plans = dict(plans)
         self.figures = DriverFigures()
         self._window: WindowResult | None = None
+        self._last_game: WindowResult | None = None
         self._due = 0
         self._lap = -1
         self._E_b_lap_start = 0.0
@@ -204,7 +210,7 @@ class RecedingHorizonPolicy:
         """Controls [SI] for the interval from node ``info["node"]``."""
         k, lap = int(info["node"]), int(info["lap"])
         if k == 0 and lap == 0:  # a new race
-            self._window, self._due, self._lap = None, 0, -1
+            self._window, self._last_game, self._due, self._lap = None, None, 0, -1
         if lap != self._lap:
             self._lap, self._E_b_lap_start = lap, float(info["state"]["E_b"])
         win = self._window
@@ -251,13 +257,17 @@ class RecedingHorizonPolicy:
     def _replan(self, k: int, info: Mapping[str, Any]) -> None:
         window = window_at(k, self.steps, self.mesh.n)
         nows = self._now(info)
-        previous = self._window  # the last window that converged (guesses, multipliers)
+        # the last window that converged, and the last game that did: the car's own
+        # guess comes from the first, the others' (and the game's multipliers) from the
+        # second (a fallback's window holds this car only)
+        previous = self._last_game if self.game else self._window
         guesses = {}
         for n, now in nows.items():
             if now is None:
                 continue
-            if previous is not None and n in previous.cars:
-                guesses[n] = shifted_guess(previous.cars[n], previous.window.k0,
+            source = self._window if n == self.car else previous
+            if source is not None and n in source.cars:
+                guesses[n] = shifted_guess(source.cars[n], source.window.k0,
                                            self.plans[n], window, now)
             else:
                 guesses[n] = plan_guess(self.plans[n], window, now)
@@ -267,9 +277,12 @@ class RecedingHorizonPolicy:
             result = solve_window_nash(
                 self.builds, window, nows, self.plans, guesses, previous=previous,
                 sweeps=int(self.options["sweeps"]), tol=self.options["tol"],
-                track_margin=self.options["margin"],
+                kkt=bool(self.options["kkt"]),
+                track_margin=self.options["margin"], clear_margin=self.options["clear"],
             )
             self.figures.kkt_stages += int(result.kkt)
+            if result.success:
+                self._last_game = result
             if not result.success:  # the game failed: the car's own window, the others
                 # as the game's last prediction of them
                 self.figures.game_failures += 1
@@ -277,20 +290,20 @@ class RecedingHorizonPolicy:
                     self.builds, self.car, window, nows[self.car], self.plans[self.car],
                     self._predicted(nows, window, lambda n: node_tyv(guesses[n])),
                     guesses[self.car], previous=previous, clear=keep_clear(self.car, nows),
-                    track_margin=self.options["margin"],
+                    track_margin=self.options["margin"], clear_margin=self.options["clear"],
                 )
         else:
             result = solve_window_single(
                 self.builds, self.car, window, nows[self.car], self.plans[self.car],
                 self._predicted(nows, window, lambda n: constant_speed(nows[n], self.mesh, window)),
                 guesses[self.car], previous=previous, clear=keep_clear(self.car, nows),
-                track_margin=self.options["margin"],
+                track_margin=self.options["margin"], clear_margin=self.options["clear"],
             )
         elapsed = time.perf_counter() - t0
         self.figures.replans += 1
         self.figures.solve_s.append(elapsed)
         self.figures.window_nodes.append(window.n_nodes)
-        late = elapsed > self.options["max_solve_s"]
+        late = elapsed > self.options["late_s"]
         if result.success and not late:
             self._window = result
             self._due = k + self.every

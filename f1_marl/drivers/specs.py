@@ -406,8 +406,9 @@ def batched_drivers(
         kind, arg = parse_spec(spec)
         if not POLICY_KINDS[kind].batched:
             raise PolicySpecError(
-                f"opponent {car}={spec!r}: the scripted drivers are not batched; "
-                "use a replay (nash, single, ...), a model or random, or SingleCarEnv"
+                f"opponent {car}={spec!r}: {kind} drives one race at a time (not batched: "
+                "the scripted drivers and the closed-loop mpc drivers); use a replay "
+                "(nash, single, ...), a model or random, or SingleCarEnv"
             )
         driver = resolve(spec, car, scenario, progress=progress)
         seed = int(arg) if kind == "random" and arg else None

@@ -151,7 +151,7 @@ MARGIN_NODES = 4
 
 def window_values(
     mesh: object, window: Window, params: VehicleParams, now: CarNow, plan: CarPlan,
-    track_margin: float = 0.0,
+    track_margin: float = 0.0, clear_margin: float = 0.0,
 ) -> np.ndarray:
     """The parameter vector of one car's window problem
     (:func:`~f1_marl.ocp.transcription.build_window_problem`): the start ``now``; a
@@ -162,7 +162,9 @@ def window_values(
     needs to meet the target (less :data:`RECOVER_SHARE` of a shortfall).
     ``track_margin`` [m] narrows the track limits from both sides (from
     :data:`MARGIN_NODES` on): a plan that rides the limits leaves them in the env at the
-    first deviation from what it predicted of the other cars."""
+    first deviation from what it predicted of the other cars; ``clear_margin`` widens
+    the collision ellipse kept clear of (by sqrt(1 + clear_margin) in both
+    semi-axes), for the same reason."""
     k0, k1 = window.k0, window.k_end
     at_line = k1 == mesh.n - 1
     E_b = plan.state("E_b")
@@ -188,6 +190,7 @@ def window_values(
         "value_E_f": values["E_f"],
         "value_E_b": values["E_b"],
         "value_E_K2ES": values["E_K2ES"],
+        "clear_margin": clear_margin,
     }
     steps = slice(k0, k1)
     arrays = [mesh.ds[steps], mesh.curvature[steps], mesh.slope[steps]]
@@ -590,6 +593,8 @@ def solve_window_nash(
     tol: float = 1e-4,
     eps: float = WINDOW_EPS,
     track_margin: float = 0.0,
+    clear_margin: float = 0.0,
+    kkt: bool = True,
 ) -> WindowResult:
     """The Nash game on ``window`` from the cars' states ``nows``.
 
@@ -599,20 +604,24 @@ def solve_window_nash(
     (its node times [s], and 100 ``tol`` in offset [m] and speed [m/s]) of what the
     other cars saw, every car's own KKT conditions hold at once: a Nash point of the
     window. If ``sweeps`` sweeps do not get there, the stacked KKT conditions are
-    solved from the last responses (:func:`~f1_marl.games.game.run_stages`)."""
+    solved from the last responses (:func:`~f1_marl.games.game.run_stages` on the
+    :class:`HorizonGame`, with its cold retry), unless ``kkt`` is false (then the
+    result is not converged)."""
     scenario = builds.scenario
     mesh = scenario.mesh()
     t0 = time.perf_counter()
     names = sorted(scenario.car_names, key=lambda n: nows[n].t)
     values = {
-        n: window_values(mesh, window, scenario.car(n).params, nows[n], plans[n], track_margin)
+        n: window_values(
+            mesh, window, scenario.car(n).params, nows[n], plans[n], track_margin, clear_margin
+        )
         for n in names
     }
     current = {n: np.asarray(guesses[n], float) for n in names}
     duals: dict[str, tuple[np.ndarray, np.ndarray] | None] = dict.fromkeys(names)
     if previous is not None and previous.success:
         d = window.k0 - previous.window.k0
-        for n in names:
+        for n in (n for n in names if n in previous.cars):
             old = builds.response(n, previous.window.n_nodes)
             duals[n] = builds.response(n, window.n_nodes).shifted_duals(old, previous.cars[n], d)
     cars: dict[str, CarSolution] = {}
@@ -637,7 +646,7 @@ def solve_window_nash(
                 break
             continue
         break  # a response failed
-    if done or len(cars) < len(names):  # an equilibrium, or a response that failed
+    if done or len(cars) < len(names) or not kkt:  # an equilibrium, a failed response
         return WindowResult(
             window, cars, done, status, time.perf_counter() - t0, iterations, sweep
         )
@@ -673,6 +682,7 @@ def solve_window_single(
     previous: WindowResult | None = None,
     clear: Mapping[str, float] | None = None,
     track_margin: float = 0.0,
+    clear_margin: float = 0.0,
 ) -> WindowResult:
     """Car ``car``'s optimum on ``window`` with the other cars' (t, y, v) at the nodes
     given (fixed obstacles; kept clear of where ``clear`` says 1, default all): the
@@ -681,7 +691,7 @@ def solve_window_single(
     scenario = builds.scenario
     t0 = time.perf_counter()
     values = window_values(
-        scenario.mesh(), window, scenario.car(car).params, now, plan, track_margin
+        scenario.mesh(), window, scenario.car(car).params, now, plan, track_margin, clear_margin
     )
     response = builds.response(car, window.n_nodes)
     duals = None

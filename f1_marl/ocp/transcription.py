@@ -65,9 +65,12 @@ FIXED_START_PARAMS = ("v0", "y0", "phi0")
 #: A window's scalar parameters after the fixed start's (:func:`build_window_problem`):
 #: the caps on the fuel energy and the MGU-K-to-ES energy the window may use [J], the
 #: terminal value's slopes in speed [s per m/s] (from the speed ``v_ref`` [m/s]) and in
-#: the fuel used, the battery's change and the K2ES energy over the window [s/J].
+#: the fuel used, the battery's change and the K2ES energy over the window [s/J]; and
+#: the collision margin kept (>= 0; 0 is the lap game's ellipse, m widens it by
+#: sqrt(1 + m) in both semi-axes).
 WINDOW_PARAMS = (
-    "E_f_cap", "E_K2ES_cap", "value_v", "v_ref", "value_E_f", "value_E_b", "value_E_K2ES"
+    "E_f_cap", "E_K2ES_cap", "value_v", "v_ref", "value_E_f", "value_E_b", "value_E_K2ES",
+    "clear_margin",
 )
 #: A window's track data, parameters too: per step (ds [m], gamma [1/m], theta [rad],
 #: and with active aero the straight-mode share) then per node (y_min, y_max [m]).
@@ -470,8 +473,11 @@ def _build(
         for other, margin in zip(others, margins, strict=True):
             depends = np.array(ca.which_depends(margin, w_all, 1, True), dtype=bool)
             if window:  # switch 0 lifts the row far from binding (a response that
-                # leaves keeping clear to the car behind, f1_marl.games.horizon.keep_clear)
-                margin = margin + KEEP_CLEAR_OFF * (1 - keep_clear[other])
+                # leaves keeping clear to the car behind, f1_marl.games.horizon.keep_clear);
+                # clear_margin widens the ellipse that is kept clear of
+                margin = (
+                    margin - par["clear_margin"] + KEEP_CLEAR_OFF * (1 - keep_clear[other])
+                )
             add_g(f"collision_{other}", margin[np.flatnonzero(depends).tolist()], 0.0, inf)
 
     return AgentProblem(
