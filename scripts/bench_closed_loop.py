@@ -10,7 +10,8 @@
     python scripts/bench_closed_loop.py --part reaction --opponents nash centerline
 
 Writes the results as JSON (``--out``, default ``runs/bench_closed_loop.json``; an
-existing file is refused) and prints a Markdown summary.
+existing file is refused), after each part and each race, and prints a Markdown
+summary.
 """
 
 from __future__ import annotations
@@ -57,16 +58,19 @@ def consistency(spec: str) -> dict:
             "nash_lap_time_s": ref.lap_time,
             "difference_s": run.lap_time_s - ref.lap_time if run.finished else None,
             "difference_pct": 100 * (run.lap_time_s / ref.lap_time - 1) if run.finished else None,
-            "time_gap_to_nash_at_s": {f"{s[k[i]]:.0f}": float(t_gap[i])
-                                      for i in range(0, t_gap.size, max(1, t_gap.size // 10))},
+            "time_gap_to_nash_at_s": {
+                f"{s[k[i]]:.0f}": float(t_gap[i])
+                for i in range(0, t_gap.size, max(1, t_gap.size // 10))
+            },
             "largest_step_of_the_gap_at_m": float(s[k[worst]]),
             **drivers[car].policy.report(),
         }
     return out
 
 
-def reaction(opponents: list[str]) -> list[dict]:
-    """B as each of :data:`B_SPECS` against every opponent spec as A."""
+def reaction(opponents: list[str], save=lambda rows: None) -> list[dict]:
+    """B as each of :data:`B_SPECS` against every opponent spec as A (``save(rows)``
+    after each race, so that a stopped run keeps its finished races)."""
     nash = load_baseline("nash")
     scenario = nash.scenario
     rows = []
@@ -74,11 +78,13 @@ def reaction(opponents: list[str]) -> list[dict]:
         for b in B_SPECS:
             t0 = time.perf_counter()
             drivers = resolve_all({"A": a, "B": b}, scenario)
-            res = evaluate_drivers(drivers, scenario, episodes=1, seed=101,
-                                   starts=start_of(nash), reference=False)
+            res = evaluate_drivers(
+                drivers, scenario, episodes=1, seed=101, starts=start_of(nash), reference=False
+            )
             cars = res["cars"]
             row = {
-                "A": a, "B": b,
+                "A": a,
+                "B": b,
                 "B_finished": cars["B"]["finish_rate"] == 1.0,
                 "B_lap_time_s": cars["B"]["mean_lap_time_s"],
                 "B_retired": cars["B"]["retired"],
@@ -91,6 +97,7 @@ def reaction(opponents: list[str]) -> list[dict]:
                 if key in cars["B"]:
                     row[f"B_{key}"] = cars["B"][key]
             rows.append(row)
+            save(rows)
             print(json.dumps(row), flush=True)
     return rows
 
@@ -99,9 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=("consistency", "reaction", "all"), default="all")
     parser.add_argument("--spec", default="mpc-nash", help="the consistency run's driver spec")
-    parser.add_argument("--opponents", nargs="+",
-                        default=["nash", "centerline", "racingline", "random:0",
-                                 "ppo:baselines/ppo-plan-selfplay"])
+    parser.add_argument(
+        "--opponents",
+        nargs="+",
+        default=["nash", "centerline", "racingline", "random:0", "ppo:baselines/ppo-plan-selfplay"],
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/bench_closed_loop.json"))
     args = parser.parse_args(argv)
     if args.out.exists():
@@ -110,25 +119,37 @@ def main(argv: list[str] | None = None) -> int:
     if any(o.startswith("ppo:") for o in args.opponents):
         import f1_marl.rl.saved  # noqa: F401 (registers the model loaders)
     result = {"date": str(date.today()), "machine": platform.processor() or platform.machine()}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+
+    def save(rows: list | None = None) -> None:
+        if rows is not None:
+            result["reaction"] = rows
+        args.out.write_text(json.dumps(result, indent=2, default=str))
+
     if args.part in ("consistency", "all"):
         result["consistency"] = consistency(args.spec)
+        save()
         for car, c in result["consistency"]["cars"].items():
-            print(f"{car}: {c['lap_time_s']:.3f} s vs Nash {c['nash_lap_time_s']:.3f} s "
-                  f"({c['difference_pct'] if c['difference_pct'] is None else round(c['difference_pct'], 3)} %), "
-                  f"re-plan median {c['solve_s']['median']:.2f} s, p95 {c['solve_s']['p95']:.2f} s, "
-                  f"max {c['solve_s']['max']:.2f} s, fallbacks {c['fallbacks']}, "
-                  f"KKT stages {c['kkt_stages']}")
+            pct = c["difference_pct"]
+            print(
+                f"{car}: {c['lap_time_s']:.3f} s vs Nash {c['nash_lap_time_s']:.3f} s "
+                f"({pct if pct is None else round(pct, 3)} %), "
+                f"re-plan median {c['solve_s']['median']:.2f} s, p95 {c['solve_s']['p95']:.2f} s, "
+                f"max {c['solve_s']['max']:.2f} s, fallbacks {c['fallbacks']}, "
+                f"KKT stages {c['kkt_stages']}"
+            )
         print(f"race wall time {result['consistency']['race_wall_s']:.0f} s")
     if args.part in ("reaction", "all"):
-        result["reaction"] = reaction(args.opponents)
+        result["reaction"] = reaction(args.opponents, save)
         print("| A | B | B finished | B lap [s] | winner |")
         print("|---|---|---|---|---|")
         for r in result["reaction"]:
             lap = "-" if r["B_lap_time_s"] != r["B_lap_time_s"] else f"{r['B_lap_time_s']:.3f}"
-            print(f"| {r['A']} | {r['B']} | {r['B_finished']} ({r['B_retired'] or ''}) | {lap} "
-                  f"| {r['winner']} |")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2, default=str))
+            print(
+                f"| {r['A']} | {r['B']} | {r['B_finished']} ({r['B_retired'] or ''}) | {lap} "
+                f"| {r['winner']} |"
+            )
+    save()
     return 0
 
 

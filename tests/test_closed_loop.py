@@ -17,8 +17,8 @@ from f1_marl.games import horizon
 from f1_marl.games.horizon import (
     CarNow,
     absent,
-    plan_guess,
     keep_clear,
+    plan_guess,
     solve_window_nash,
     solve_window_single,
     window_at,
@@ -52,8 +52,16 @@ def plans(coarse, tmp_path_factory):
 
 def _now(plan, k: int, dv: float = 0.0) -> CarNow:
     x = dict(zip(STATE_NAMES, plan.solution.states[:, k], strict=True))
-    return CarNow(x["t"], x["v"] + dv, x["y"], x["phi"], x["E_b"], x["E_f"], x["E_K2ES"],
-                  float(plan.state("E_b")[0]))
+    return CarNow(
+        x["t"],
+        x["v"] + dv,
+        x["y"],
+        x["phi"],
+        x["E_b"],
+        x["E_f"],
+        x["E_K2ES"],
+        float(plan.state("E_b")[0]),
+    )
 
 
 def test_window_from_the_plan_reproduces_the_plan_to_the_line(coarse, plans) -> None:
@@ -68,7 +76,13 @@ def test_window_from_the_plan_reproduces_the_plan_to_the_line(coarse, plans) -> 
     for dv in (0.0, 0.2):
         now = _now(plan, k0, dv)
         result = solve_window_single(
-            builds, "A", window, now, plan, {"B": absent(now, window)}, plan_guess(plan, window, now)
+            builds,
+            "A",
+            window,
+            now,
+            plan,
+            {"B": absent(now, window)},
+            plan_guess(plan, window, now),
         )
         assert result.success, result.status
         ends.append(result.cars["A"].states[STATE_NAMES.index("t"), -1])
@@ -100,8 +114,12 @@ def test_window_nash_converges_and_replays_in_the_env(coarse, plans) -> None:
     for c in coarse.car_names:
         solved = result.cars[c].states[:, -1]
         driven = np.array([infos[c]["state"][k] for k in STATE_NAMES])
-        assert driven[STATE_NAMES.index("t")] == pytest.approx(solved[STATE_NAMES.index("t")], abs=1e-4)
-        assert driven[STATE_NAMES.index("v")] == pytest.approx(solved[STATE_NAMES.index("v")], abs=1e-2)
+        assert driven[STATE_NAMES.index("t")] == pytest.approx(
+            solved[STATE_NAMES.index("t")], abs=1e-4
+        )
+        assert driven[STATE_NAMES.index("v")] == pytest.approx(
+            solved[STATE_NAMES.index("v")], abs=1e-2
+        )
 
 
 def test_the_car_behind_keeps_clear_of_the_car_ahead(coarse, plans) -> None:
@@ -110,8 +128,17 @@ def test_the_car_behind_keeps_clear_of_the_car_ahead(coarse, plans) -> None:
     assert keep_clear("B", nows) == {"A": 1.0}
 
 
-@pytest.mark.parametrize("spec", ["mpc-nash:H=abc", "mpc-nash:depth=3", "mpc:H=400,every=500",
-                                  "mpc:H=1e6", "mpc-nash:every=-1", "mpc:sweeps=1.5"])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "mpc-nash:H=abc",
+        "mpc-nash:depth=3",
+        "mpc:H=400,every=500",
+        "mpc:H=1e6",
+        "mpc-nash:every=-1",
+        "mpc:sweeps=1.5",
+    ],
+)
 def test_bad_options_are_spec_errors(coarse, spec) -> None:
     with pytest.raises(PolicySpecError, match="policy spec"):
         resolve(spec, "A", coarse)

@@ -39,6 +39,7 @@ from f1_marl.games.horizon import (
     window_builds,
 )
 from f1_marl.ocp.car_solver import CarSolver
+from f1_marl.physics import STATE_NAMES
 from f1_marl.scenario import Scenario
 
 Progress = Callable[[str], None]
@@ -52,6 +53,7 @@ MPC_OPTIONS: dict[str, tuple[float, str]] = {
     "max_solve_s": (5.0, "IPOPT's wall-time limit per solve [s]"),
     "late_s": (5.0, "a re-plan that takes longer is late: the fallback [s]"),
     "margin": (0.1, "track limits narrowed by this much in the windows [m] (>= 0)"),
+    "deviation": (0.05, "another car this far [s] from the game's prediction is not playing it"),
     "kkt": (1.0, "1: the stacked KKT stage when the sweeps do not converge; 0: the fallback"),
     "clear": (0.3, "collision ellipse widened by sqrt(1 + clear) in the windows (>= 0)"),
 }
@@ -143,6 +145,7 @@ class DriverFigures:
     solve_s: list[float] | None = None
     kkt_stages: int = 0
     game_failures: int = 0
+    deviations: int = 0
     window_nodes: list[int] | None = None
     fallback_nodes: list[int] | None = None
 
@@ -156,9 +159,13 @@ class DriverFigures:
         """The figures as the evaluation JSON holds them."""
         times = np.asarray(self.solve_s, float)
         stats = (
-            {"median": float(np.median(times)), "p95": float(np.percentile(times, 95)),
-             "max": float(times.max())}
-            if times.size else {"median": None, "p95": None, "max": None}
+            {
+                "median": float(np.median(times)),
+                "p95": float(np.percentile(times, 95)),
+                "max": float(times.max()),
+            }
+            if times.size
+            else {"median": None, "p95": None, "max": None}
         )
         return {
             "replans": self.replans,
@@ -167,6 +174,7 @@ class DriverFigures:
             "solve_s": stats,
             "kkt_stages": self.kkt_stages,
             "game_failures": self.game_failures,
+            "deviations": self.deviations,
             "horizon_m": horizon_m,
             "every_m": every_m,
             "window_nodes_max": max(self.window_nodes, default=0),
@@ -183,8 +191,15 @@ class RecedingHorizonPolicy:
 
     action_mode = "physical"
 
-    def __init__(self, scenario: Scenario, car: str, *, game: bool,
-                 options: Mapping[str, float], plans: Mapping[str, CarPlan]) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        car: str,
+        *,
+        game: bool,
+        options: Mapping[str, float],
+        plans: Mapping[str, CarPlan],
+    ) -> None:
         self.scenario = scenario
         self.car = car
         self.game = game
@@ -229,8 +244,18 @@ class RecedingHorizonPolicy:
     def _now(self, info: Mapping[str, Any]) -> dict[str, CarNow]:
         x = info["state"]
         k = int(info["node"])
-        nows = {self.car: CarNow(x["t"], x["v"], x["y"], x["phi"], x["E_b"], x["E_f"],
-                                 x["E_K2ES"], self._E_b_lap_start)}
+        nows = {
+            self.car: CarNow(
+                x["t"],
+                x["v"],
+                x["y"],
+                x["phi"],
+                x["E_b"],
+                x["E_f"],
+                x["E_K2ES"],
+                self._E_b_lap_start,
+            )
+        }
         for other in self.scenario.car_names:
             if other == self.car:
                 continue
@@ -244,15 +269,45 @@ class RecedingHorizonPolicy:
             )
         return nows
 
-    def _predicted(self, nows: Mapping[str, CarNow | None], window: Window,
-                   predict: Callable[[str], tuple[np.ndarray, ...]]) -> dict[str, tuple]:
+    def _predicted(
+        self,
+        nows: Mapping[str, CarNow | None],
+        window: Window,
+        predict: Callable[[str], tuple[np.ndarray, ...]],
+    ) -> dict[str, tuple]:
         """The other cars' (t, y, v) on the window: ``predict(name)`` for those racing,
         far behind (:func:`~f1_marl.games.horizon.absent`) for the others."""
         mine = nows[self.car]
         return {
             n: absent(mine, window) if now is None else predict(n)
-            for n, now in nows.items() if n != self.car
+            for n, now in nows.items()
+            if n != self.car
         }
+
+    def _deviating(self, k: int, nows: Mapping[str, CarNow | None]) -> bool:
+        """Whether another racing car is more than ``deviation`` [s] from where the last
+        game predicted it at node ``k`` (then it does not play that game's strategy)."""
+        game = self._last_game
+        if game is None or not game.window.k0 <= k <= game.window.k_end:
+            return False
+        j = k - game.window.k0
+        for n, now in nows.items():
+            if n == self.car or now is None or n not in game.cars:
+                continue
+            t_pred = game.cars[n].states[STATE_NAMES.index("t"), j]
+            if abs(now.t - t_pred) > self.options["deviation"]:
+                return True
+        return False
+
+    def _cautious(self, name: str, now: CarNow, window: Window) -> tuple[np.ndarray, ...]:
+        """A prediction of car ``name`` for a car that must keep clear of it: at every
+        node the later of its time at constant speed and its time along its own plan's
+        speed profile from where it is (so neither a car that brakes nor a slow car
+        comes sooner than predicted), at its observed offset."""
+        t_const, y, v = constant_speed(now, self.mesh, window)
+        t_plan = self.plans[name].state("t")[window.k0 : window.k_end + 1]
+        t_plan = now.t + t_plan - t_plan[0]
+        return np.maximum(t_const, t_plan), y, v
 
     def _replan(self, k: int, info: Mapping[str, Any]) -> None:
         window = window_at(k, self.steps, self.mesh.n)
@@ -267,18 +322,42 @@ class RecedingHorizonPolicy:
                 continue
             source = self._window if n == self.car else previous
             if source is not None and n in source.cars:
-                guesses[n] = shifted_guess(source.cars[n], source.window.k0,
-                                           self.plans[n], window, now)
+                guesses[n] = shifted_guess(
+                    source.cars[n], source.window.k0, self.plans[n], window, now
+                )
             else:
                 guesses[n] = plan_guess(self.plans[n], window, now)
         t0 = time.perf_counter()
         racing = [n for n, now in nows.items() if now is not None]
-        if self.game and len(racing) == len(nows) and len(racing) > 1:
+        deviating = self.game and self._deviating(k, nows)
+        self.figures.deviations += int(deviating)
+        if deviating:  # the others do not play the game's prediction: own window only
+            result = solve_window_single(
+                self.builds,
+                self.car,
+                window,
+                nows[self.car],
+                self.plans[self.car],
+                self._predicted(nows, window, lambda n: self._cautious(n, nows[n], window)),
+                guesses[self.car],
+                previous=self._window,
+                clear=keep_clear(self.car, nows),
+                track_margin=self.options["margin"],
+                clear_margin=self.options["clear"],
+            )
+        elif self.game and len(racing) == len(nows) and len(racing) > 1:
             result = solve_window_nash(
-                self.builds, window, nows, self.plans, guesses, previous=previous,
-                sweeps=int(self.options["sweeps"]), tol=self.options["tol"],
+                self.builds,
+                window,
+                nows,
+                self.plans,
+                guesses,
+                previous=previous,
+                sweeps=int(self.options["sweeps"]),
+                tol=self.options["tol"],
                 kkt=bool(self.options["kkt"]),
-                track_margin=self.options["margin"], clear_margin=self.options["clear"],
+                track_margin=self.options["margin"],
+                clear_margin=self.options["clear"],
             )
             self.figures.kkt_stages += int(result.kkt)
             if result.success:
@@ -287,17 +366,31 @@ class RecedingHorizonPolicy:
                 # as the game's last prediction of them
                 self.figures.game_failures += 1
                 result = solve_window_single(
-                    self.builds, self.car, window, nows[self.car], self.plans[self.car],
+                    self.builds,
+                    self.car,
+                    window,
+                    nows[self.car],
+                    self.plans[self.car],
                     self._predicted(nows, window, lambda n: node_tyv(guesses[n])),
-                    guesses[self.car], previous=previous, clear=keep_clear(self.car, nows),
-                    track_margin=self.options["margin"], clear_margin=self.options["clear"],
+                    guesses[self.car],
+                    previous=previous,
+                    clear=keep_clear(self.car, nows),
+                    track_margin=self.options["margin"],
+                    clear_margin=self.options["clear"],
                 )
         else:
             result = solve_window_single(
-                self.builds, self.car, window, nows[self.car], self.plans[self.car],
+                self.builds,
+                self.car,
+                window,
+                nows[self.car],
+                self.plans[self.car],
                 self._predicted(nows, window, lambda n: constant_speed(nows[n], self.mesh, window)),
-                guesses[self.car], previous=previous, clear=keep_clear(self.car, nows),
-                track_margin=self.options["margin"], clear_margin=self.options["clear"],
+                guesses[self.car],
+                previous=previous,
+                clear=keep_clear(self.car, nows),
+                track_margin=self.options["margin"],
+                clear_margin=self.options["clear"],
             )
         elapsed = time.perf_counter() - t0
         self.figures.replans += 1

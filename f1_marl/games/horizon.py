@@ -150,8 +150,13 @@ MARGIN_NODES = 4
 
 
 def window_values(
-    mesh: object, window: Window, params: VehicleParams, now: CarNow, plan: CarPlan,
-    track_margin: float = 0.0, clear_margin: float = 0.0,
+    mesh: object,
+    window: Window,
+    params: VehicleParams,
+    now: CarNow,
+    plan: CarPlan,
+    track_margin: float = 0.0,
+    clear_margin: float = 0.0,
 ) -> np.ndarray:
     """The parameter vector of one car's window problem
     (:func:`~f1_marl.ocp.transcription.build_window_problem`): the start ``now``; a
@@ -202,9 +207,7 @@ def window_values(
     return np.concatenate([[scalars[k] for k in WINDOW_SCALARS], *arrays])
 
 
-def estimated_now(
-    plan: CarPlan, k0: int, t: float, v: float, y: float, phi: float
-) -> CarNow:
+def estimated_now(plan: CarPlan, k0: int, t: float, v: float, y: float, phi: float) -> CarNow:
     """Another car at node ``k0`` as a team sees it: its observed time, speed, offset
     and heading; its battery and what it used of the lap's budgets are its plan's at
     that node (not observed)."""
@@ -234,8 +237,9 @@ def plan_guess(plan: CarPlan, window: Window, now: CarNow) -> np.ndarray:
     return anchored(_stack(X, U), now)
 
 
-def shifted_guess(previous: CarSolution, k_prev: int, plan: CarPlan, window: Window,
-                  now: CarNow) -> np.ndarray:
+def shifted_guess(
+    previous: CarSolution, k_prev: int, plan: CarPlan, window: Window, now: CarNow
+) -> np.ndarray:
     """The previous window's solution moved to the new window (the nodes they share),
     the plan beyond it continued from the previous window's last node."""
     out = plan_guess(plan, window, now)
@@ -320,8 +324,7 @@ def keep_clear(car: str, nows: Mapping[str, CarNow | None]) -> dict[str, float]:
     without some rows is optimal with them."""
     mine = nows[car]
     return {
-        other: float(now is None or now.t <= mine.t)
-        for other, now in nows.items() if other != car
+        other: float(now is None or now.t <= mine.t) for other, now in nows.items() if other != car
     }
 
 
@@ -330,7 +333,11 @@ def keep_clear(car: str, nows: Mapping[str, CarNow | None]) -> dict[str, float]:
 #: Constraint blocks of a window problem with one row per step, and with one row per
 #: free node (1 .. n-1); the others are single rows (budgets, caps).
 _STEP_BLOCKS = (
-    "mguk_power", "k2es_counts_harvest", "force_split", "envelope_acc", "envelope_dec",
+    "mguk_power",
+    "k2es_counts_harvest",
+    "force_split",
+    "envelope_acc",
+    "envelope_dec",
     "mguk_derating",
 )
 _NODE_BLOCKS = ("track_left", "track_right")
@@ -370,16 +377,20 @@ def positions(problem: AgentProblem) -> Positions:
     )
 
 
-def shift_index(old: tuple[np.ndarray, np.ndarray], new: tuple[np.ndarray, np.ndarray],
-                d: int) -> np.ndarray:
+def shift_index(
+    old: tuple[np.ndarray, np.ndarray], new: tuple[np.ndarray, np.ndarray], d: int
+) -> np.ndarray:
     """For each entry of ``new`` the index of the entry of ``old`` of the same kind at
     position + ``d`` (single rows: the same kind), -1 where the old vector has none."""
     table = {(int(k), int(p)): i for i, (k, p) in enumerate(zip(*old, strict=True))}
     kinds, pos = new
-    return np.array([
-        table.get((int(k), int(p) + d if p >= 0 else -1), -1) for k, p in zip(kinds, pos,
-                                                                           strict=True)
-    ], dtype=int)
+    return np.array(
+        [
+            table.get((int(k), int(p) + d if p >= 0 else -1), -1)
+            for k, p in zip(kinds, pos, strict=True)
+        ],
+        dtype=int,
+    )
 
 
 def _moved(values: np.ndarray, index: np.ndarray, fill: np.ndarray | float) -> np.ndarray:
@@ -408,46 +419,65 @@ class WindowResponse:
     """One car's window problem with the other cars' node (t, y, v) as parameters: the
     best response on a window, and the single-car receding horizon's problem."""
 
-    def __init__(self, scenario: Scenario, car: str, n_nodes: int,
-                 options: SolverOptions) -> None:
+    def __init__(self, scenario: Scenario, car: str, n_nodes: int, options: SolverOptions) -> None:
         t0 = time.perf_counter()
         others = [c for c in scenario.car_names if c != car]
         self.car = car
         self.others = tuple(others)
         self.problem: AgentProblem = build_window_problem(
-            n_nodes, scenario.car(car).params, name=car, others=others,
-            wake=scenario.wake, collision=scenario.collision,
+            n_nodes,
+            scenario.car(car).params,
+            name=car,
+            others=others,
+            wake=scenario.wake,
+            collision=scenario.collision,
         )
         pr = self.problem
         n_h = int(pr.h.shape[0])
         self._args = (
-            pr.w, ca.vertcat(pr.p, pr.q), pr.J, ca.vertcat(pr.h, pr.g), pr.lbw, pr.ubw,
-            np.concatenate([np.zeros(n_h), pr.lbg]), np.concatenate([np.zeros(n_h), pr.ubg]),
+            pr.w,
+            ca.vertcat(pr.p, pr.q),
+            pr.J,
+            ca.vertcat(pr.h, pr.g),
+            pr.lbw,
+            pr.ubw,
+            np.concatenate([np.zeros(n_h), pr.lbg]),
+            np.concatenate([np.zeros(n_h), pr.ubg]),
         )
         self.nlp: CompiledNlp = compile_nlp(*self._args, options, name=f"window_{car}")
         self.warm_nlp: CompiledNlp = compile_nlp(
-            *self._args, warm_options(options), name=f"window_{car}_warm",
+            *self._args,
+            warm_options(options),
+            name=f"window_{car}_warm",
             derivatives_of=self.nlp,
         )
         self.positions = positions(pr)
         self.build_s = time.perf_counter() - t0
 
-    def shifted_duals(self, old: WindowResponse, car: CarSolution, d: int
-                      ) -> tuple[np.ndarray, np.ndarray] | None:
+    def shifted_duals(
+        self, old: WindowResponse, car: CarSolution, d: int
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         """The multipliers of ``car`` (a solution of ``old``'s problem) moved ``d`` steps
         into this problem's layout (0 where the old window has none), or None."""
         if car.lam_x is None or car.lam_g is None:
             return None
         (w_new, g_new), (w_old, g_old) = (
-            (self.positions.w, self.positions.hg), (old.positions.w, old.positions.hg)
+            (self.positions.w, self.positions.hg),
+            (old.positions.w, old.positions.hg),
         )
-        return (_moved(car.lam_x, shift_index(w_old, w_new, d), 0.0),
-                _moved(car.lam_g, shift_index(g_old, g_new, d), 0.0))
+        return (
+            _moved(car.lam_x, shift_index(w_old, w_new, d), 0.0),
+            _moved(car.lam_g, shift_index(g_old, g_new, d), 0.0),
+        )
 
-    def solve(self, values: np.ndarray, others: Mapping[str, tuple[np.ndarray, ...]],
-              guess: np.ndarray, duals: tuple[np.ndarray, np.ndarray] | None = None,
-              clear: Mapping[str, float] | None = None,
-              ) -> tuple[CarSolution, NlpResult]:
+    def solve(
+        self,
+        values: np.ndarray,
+        others: Mapping[str, tuple[np.ndarray, ...]],
+        guess: np.ndarray,
+        duals: tuple[np.ndarray, np.ndarray] | None = None,
+        clear: Mapping[str, float] | None = None,
+    ) -> tuple[CarSolution, NlpResult]:
         """Solve from ``guess`` (13, n) for window parameters ``values``
         (:func:`window_values`) and the other cars' (t, y, v) at the nodes, keeping
         clear of those ``clear`` gives 1 (default: all); with ``duals`` (lam_x, lam_g)
@@ -457,8 +487,11 @@ class WindowResponse:
         X, U = _unstack(guess)
         pr = self.problem
         w0 = np.clip(pack_variables(pr, X, U), pr.lbw, pr.ubw)
-        q = np.concatenate([np.concatenate(others[o]) for o in self.others]) if self.others \
+        q = (
+            np.concatenate([np.concatenate(others[o]) for o in self.others])
+            if self.others
             else np.zeros(0)
+        )
         p = np.concatenate([values, q])
         iterations = 0
         if duals is not None:
@@ -472,14 +505,13 @@ class WindowResponse:
             # car (measured: a car 0.44 s behind another before a hairpin, from the
             # previous window's guess); alone first, then from there with the others,
             # it converged (35 + 43 iterations).
-            alone = np.concatenate([
-                np.concatenate(absent(_now_of(values), _Span(pr.n_nodes))) for _ in self.others
-            ])
+            alone = np.concatenate(
+                [np.concatenate(absent(_now_of(values), _Span(pr.n_nodes))) for _ in self.others]
+            )
             first = run_nlp(self.nlp, w0, np.concatenate([values, alone]))
             iterations += first.iterations
             if first.success:
-                result = run_nlp(self.warm_nlp, first.x, p, lam_x0=first.lam_x,
-                                 lam_g0=first.lam_g)
+                result = run_nlp(self.warm_nlp, first.x, p, lam_x0=first.lam_x, lam_g0=first.lam_g)
                 iterations += result.iterations
         result.iterations = iterations
         car = make_car_solution(pr, result.x, values, q, result.lam_x, result.lam_g)
@@ -491,8 +523,9 @@ class HorizonGame(GameNLP):
     lap game's stacking, :class:`~f1_marl.games.game.GameNLP`, on window problems);
     :meth:`set_values` gives the window's parameters before each solve."""
 
-    def __init__(self, scenario: Scenario, n_nodes: int,
-                 options: SolverOptions | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, n_nodes: int, options: SolverOptions | None = None
+    ) -> None:
         self.n_nodes = int(n_nodes)
         self._values: dict[str, np.ndarray] = {}
         super().__init__(scenario, leaders=(), options=options)
@@ -500,9 +533,12 @@ class HorizonGame(GameNLP):
     def _build_problems(self, scenario: Scenario, names: Sequence[str]) -> dict[str, AgentProblem]:
         return {
             n: build_window_problem(
-                self.n_nodes, scenario.car(n).params, name=n,
+                self.n_nodes,
+                scenario.car(n).params,
+                name=n,
                 others=[o for o in names if o != n],
-                wake=scenario.wake, collision=scenario.collision,
+                wake=scenario.wake,
+                collision=scenario.collision,
             )
             for n in names
         }
@@ -513,8 +549,9 @@ class HorizonGame(GameNLP):
         ones = np.ones(len(self.names) - 1)
         self._values = {n: np.concatenate([values[n], ones]) for n in self.names}
 
-    def param_vector(self, eps: float, leader_bound: float = np.inf,
-                     weight: float = 1.0) -> np.ndarray:
+    def param_vector(
+        self, eps: float, leader_bound: float = np.inf, weight: float = 1.0
+    ) -> np.ndarray:
         return np.concatenate([self._values[n] for n in self.names] + [[eps, leader_bound, weight]])
 
 
@@ -647,16 +684,20 @@ def solve_window_nash(
             continue
         break  # a response failed
     if done or len(cars) < len(names) or not kkt:  # an equilibrium, a failed response
-        return WindowResult(
-            window, cars, done, status, time.perf_counter() - t0, iterations, sweep
-        )
+        return WindowResult(window, cars, done, status, time.perf_counter() - t0, iterations, sweep)
     game = builds.game(window.n_nodes)
     game.set_values(values)
     kkt_cars, stages, result = run_stages(game, cars, (eps,))
     iterations += sum(row["iterations"] for row in stages)
     return WindowResult(
-        window, kkt_cars, bool(result.success), result.status, time.perf_counter() - t0,
-        iterations, sweep, kkt=True,
+        window,
+        kkt_cars,
+        bool(result.success),
+        result.status,
+        time.perf_counter() - t0,
+        iterations,
+        sweep,
+        kkt=True,
     )
 
 
@@ -700,8 +741,13 @@ def solve_window_single(
         duals = response.shifted_duals(old, previous.cars[car], window.k0 - previous.window.k0)
     solution, result = response.solve(values, others, guess, duals, clear)
     return WindowResult(
-        window, {car: solution}, bool(result.success), result.status,
-        time.perf_counter() - t0, result.iterations, 1,
+        window,
+        {car: solution},
+        bool(result.success),
+        result.status,
+        time.perf_counter() - t0,
+        result.iterations,
+        1,
     )
 
 
