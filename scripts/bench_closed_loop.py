@@ -93,7 +93,7 @@ def reaction(opponents: list[str], save=lambda rows: None) -> list[dict]:
                 "winner": res["winners"][0],
                 "wall_s": time.perf_counter() - t0,
             }
-            for key in ("replans", "fallbacks", "solve_s", "kkt_stages"):
+            for key in ("replans", "fallbacks", "deviations", "solve_s", "kkt_stages"):
                 if key in cars["B"]:
                     row[f"B_{key}"] = cars["B"][key]
             rows.append(row)
