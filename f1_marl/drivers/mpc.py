@@ -331,20 +331,24 @@ class RecedingHorizonPolicy:
         racing = [n for n, now in nows.items() if now is not None]
         deviating = self.game and self._deviating(k, nows)
         self.figures.deviations += int(deviating)
-        if deviating:  # the others do not play the game's prediction: own window only
-            result = solve_window_single(
+        def own_window(predict: Callable[[str], tuple[np.ndarray, ...]]) -> WindowResult:
+            """This car's window alone, the others predicted by ``predict``."""
+            return solve_window_single(
                 self.builds,
                 self.car,
                 window,
                 nows[self.car],
                 self.plans[self.car],
-                self._predicted(nows, window, lambda n: self._cautious(n, nows[n], window)),
+                self._predicted(nows, window, predict),
                 guesses[self.car],
                 previous=self._window,
                 clear=keep_clear(self.car, nows),
                 track_margin=self.options["margin"],
                 clear_margin=self.options["clear"],
             )
+
+        if deviating:  # the others do not play the game's prediction: own window only
+            result = own_window(lambda n: self._cautious(n, nows[n], window))
         elif self.game and len(racing) == len(nows) and len(racing) > 1:
             result = solve_window_nash(
                 self.builds,
@@ -362,36 +366,12 @@ class RecedingHorizonPolicy:
             self.figures.kkt_stages += int(result.kkt)
             if result.success:
                 self._last_game = result
-            if not result.success:  # the game failed: the car's own window, the others
-                # as the game's last prediction of them
+            else:  # the game failed: the car's own window, the others as the game's
+                # last prediction of them
                 self.figures.game_failures += 1
-                result = solve_window_single(
-                    self.builds,
-                    self.car,
-                    window,
-                    nows[self.car],
-                    self.plans[self.car],
-                    self._predicted(nows, window, lambda n: node_tyv(guesses[n])),
-                    guesses[self.car],
-                    previous=previous,
-                    clear=keep_clear(self.car, nows),
-                    track_margin=self.options["margin"],
-                    clear_margin=self.options["clear"],
-                )
+                result = own_window(lambda n: node_tyv(guesses[n]))
         else:
-            result = solve_window_single(
-                self.builds,
-                self.car,
-                window,
-                nows[self.car],
-                self.plans[self.car],
-                self._predicted(nows, window, lambda n: constant_speed(nows[n], self.mesh, window)),
-                guesses[self.car],
-                previous=previous,
-                clear=keep_clear(self.car, nows),
-                track_margin=self.options["margin"],
-                clear_margin=self.options["clear"],
-            )
+            result = own_window(lambda n: constant_speed(nows[n], self.mesh, window))
         elapsed = time.perf_counter() - t0
         self.figures.replans += 1
         self.figures.solve_s.append(elapsed)

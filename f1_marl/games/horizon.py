@@ -17,11 +17,16 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from f1_marl.games.game import GameNLP, run_stages
-from f1_marl.ocp.car_solver import build_data, build_digest, make_car_solution, warm_options
+from f1_marl.ocp.car_solver import (
+    build_data,
+    build_digest,
+    make_car_solution,
+    response_nlp,
+    warm_options,
+)
 from f1_marl.ocp.solution import CarSolution
 from f1_marl.ocp.solver import (
     CompiledNlp,
@@ -433,17 +438,7 @@ class WindowResponse:
             collision=scenario.collision,
         )
         pr = self.problem
-        n_h = int(pr.h.shape[0])
-        self._args = (
-            pr.w,
-            ca.vertcat(pr.p, pr.q),
-            pr.J,
-            ca.vertcat(pr.h, pr.g),
-            pr.lbw,
-            pr.ubw,
-            np.concatenate([np.zeros(n_h), pr.lbg]),
-            np.concatenate([np.zeros(n_h), pr.ubg]),
-        )
+        self._args = response_nlp(pr)
         self.nlp: CompiledNlp = compile_nlp(*self._args, options, name=f"window_{car}")
         self.warm_nlp: CompiledNlp = compile_nlp(
             *self._args,

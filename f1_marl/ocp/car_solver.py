@@ -151,18 +151,7 @@ class CarSolver:
             self._variants = compiled_from._variants  # one dict: a variant built once
             self._build_s = time.perf_counter() - t0
             return
-        self.nlp: CompiledNlp = compile_nlp(
-            pr.w,
-            ca.vertcat(pr.p, pr.q),
-            pr.J,
-            ca.vertcat(pr.h, pr.g),
-            pr.lbw,
-            pr.ubw,
-            np.concatenate([np.zeros(self.n_h), pr.lbg]),
-            np.concatenate([np.zeros(self.n_h), pr.ubg]),
-            self.options,
-            name=f"car_{car}",
-        )
+        self.nlp: CompiledNlp = compile_nlp(*response_nlp(pr), self.options, name=f"car_{car}")
         self._variants: dict[str, CompiledNlp] = {repr(self.options): self.nlp}
         self._build_s = time.perf_counter() - t0
 
@@ -257,17 +246,7 @@ class CarSolver:
         if key not in self._variants:
             pr = self.problem
             self._variants[key] = compile_nlp(
-                pr.w,
-                ca.vertcat(pr.p, pr.q),
-                pr.J,
-                ca.vertcat(pr.h, pr.g),
-                self.nlp.lbx,
-                self.nlp.ubx,
-                self.nlp.lbg,
-                self.nlp.ubg,
-                options,
-                name=f"car_{self.car}",
-                derivatives_of=self.nlp,
+                *response_nlp(pr), options, name=f"car_{self.car}", derivatives_of=self.nlp
             )
         return self._variants[key]
 
@@ -284,6 +263,24 @@ class CarSolver:
             lam_x=None if result is None else result.lam_x,
             lam_g=None if result is None else result.lam_g,
         )
+
+
+def response_nlp(problem: AgentProblem) -> tuple:
+    """The NLP of a car's problem with the other cars as parameters, as
+    :func:`~f1_marl.ocp.solver.compile_nlp` takes it: variables w, parameters [p; q],
+    cost, constraints [h; g] and their bounds (h = 0)."""
+    pr = problem
+    n_h = int(pr.h.shape[0])
+    return (
+        pr.w,
+        ca.vertcat(pr.p, pr.q),
+        pr.J,
+        ca.vertcat(pr.h, pr.g),
+        pr.lbw,
+        pr.ubw,
+        np.concatenate([np.zeros(n_h), pr.lbg]),
+        np.concatenate([np.zeros(n_h), pr.ubg]),
+    )
 
 
 def make_car_solution(
