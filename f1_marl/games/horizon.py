@@ -408,11 +408,6 @@ def _moved(values: np.ndarray, index: np.ndarray, fill: np.ndarray | float) -> n
 # --- the compiled problems, one per window size ---------------------------------------
 
 
-@dataclass(frozen=True)
-class _Span:
-    n_nodes: int
-
-
 def _now_of(values: np.ndarray) -> CarNow:
     """The start a window's parameter vector holds (time, speed, offset, heading,
     battery; the budgets are not needed where this is used)."""
@@ -500,9 +495,8 @@ class WindowResponse:
             # car (measured: a car 0.44 s behind another before a hairpin, from the
             # previous window's guess); alone first, then from there with the others,
             # it converged (35 + 43 iterations).
-            alone = np.concatenate(
-                [np.concatenate(absent(_now_of(values), _Span(pr.n_nodes))) for _ in self.others]
-            )
+            far = np.concatenate(absent(_now_of(values), Window(0, pr.n_nodes)))
+            alone = np.concatenate([far for _ in self.others])
             first = run_nlp(self.nlp, w0, np.concatenate([values, alone]))
             iterations += first.iterations
             if first.success:
