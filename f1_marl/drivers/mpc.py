@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -139,21 +139,23 @@ class DriverFigures:
     window against the game's last prediction of the others is solved instead) and
     the window sizes [nodes] it used."""
 
-    replans: int = 0
-    fallbacks: int = 0
-    fallback_kinds: dict[str, int] | None = None
-    solve_s: list[float] | None = None
+    solve_s: list[float] = field(default_factory=list)  # one per re-plan
+    window_nodes: list[int] = field(default_factory=list)  # one per re-plan
+    fallback_nodes: list[int] = field(default_factory=list)  # one per fallback
+    fallback_kinds: dict[str, int] = field(default_factory=lambda: {"previous": 0, "plan": 0})
     kkt_stages: int = 0
     game_failures: int = 0
     deviations: int = 0
-    window_nodes: list[int] | None = None
-    fallback_nodes: list[int] | None = None
 
-    def __post_init__(self) -> None:
-        self.fallback_kinds = self.fallback_kinds or {"previous": 0, "plan": 0}
-        self.solve_s = self.solve_s or []
-        self.window_nodes = self.window_nodes or []
-        self.fallback_nodes = self.fallback_nodes or []
+    @property
+    def replans(self) -> int:
+        """Number of re-plans."""
+        return len(self.solve_s)
+
+    @property
+    def fallbacks(self) -> int:
+        """Number of re-plans that took a fallback."""
+        return len(self.fallback_nodes)
 
     def report(self, horizon_m: float, every_m: float) -> dict[str, Any]:
         """The figures as the evaluation JSON holds them."""
@@ -373,7 +375,6 @@ class RecedingHorizonPolicy:
         else:
             result = own_window(lambda n: constant_speed(nows[n], self.mesh, window))
         elapsed = time.perf_counter() - t0
-        self.figures.replans += 1
         self.figures.solve_s.append(elapsed)
         self.figures.window_nodes.append(window.n_nodes)
         late = elapsed > self.options["late_s"]
@@ -381,7 +382,6 @@ class RecedingHorizonPolicy:
             self._window = result
             self._due = k + self.every
             return
-        self.figures.fallbacks += 1
         self.figures.fallback_nodes.append(k)
         keeps = self._window is not None and k < self._window.window.k_end
         self.figures.fallback_kinds["previous" if keeps else "plan"] += 1

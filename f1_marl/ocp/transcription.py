@@ -313,10 +313,9 @@ def _build(
         y_min, y_max = mesh.y_bounds(pr.w_car)
 
     par_names = PARAM_NAMES + (FIXED_START_PARAMS if start != "flying" else ())
-    if window:
-        par_names += WINDOW_PARAMS
     n_arrays = 0
-    if window:  # the track's arrays, then one keep-clear switch per other car
+    if window:  # its scalars, then the track's arrays and a keep-clear switch per car
+        par_names += WINDOW_PARAMS
         n_arrays = (n - 1) * (3 + int(active_aero)) + 2 * n + len(others)
     p_sym = ca.SX.sym(f"p_{name}", len(par_names) + n_arrays)
     p_split = ca.vertsplit(p_sym)
