@@ -5,6 +5,8 @@ the fallback and is counted."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -122,6 +124,45 @@ def test_window_nash_converges_and_replays_in_the_env(coarse, plans) -> None:
         )
 
 
+def test_a_window_game_stops_at_its_deadline_with_the_last_responses(coarse, plans) -> None:
+    """No best response starts after the deadline: one already past gives no
+    responses, one that passes during the first response stops the sweeps there (timed
+    out, not converged, the responses so far kept); sweeps that run out without the
+    KKT stage leave every car's last response, not converged and not failed."""
+    builds = window_builds(coarse)
+    window = window_at(0, 20, coarse.mesh().n)
+    nows = {"A": _now(plans["A"], 0), "B": CarNow(**{**_now(plans["B"], 0).__dict__, "t": 0.3})}
+    guesses = {c: plan_guess(plans[c], window, nows[c]) for c in coarse.car_names}
+    past = solve_window_nash(builds, window, nows, plans, guesses, deadline=0.0)
+    assert past.timed_out and not past.success and past.cars == {}
+    calls: list[str] = []
+    solve = horizon.WindowResponse.solve
+    deadline = [np.inf]
+
+    def counted(self, *args, **kwargs):
+        calls.append(self.car)
+        out = solve(self, *args, **kwargs)
+        time.sleep(max(0.0, deadline[0] - time.perf_counter()) if np.isfinite(deadline[0]) else 0)
+        return out
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(horizon.WindowResponse, "solve", counted)
+    mp.setattr(horizon, "_change", lambda old, new, tol: 2.0)  # never converges
+    try:
+        deadline[0] = time.perf_counter() + 0.2
+        cut = solve_window_nash(builds, window, nows, plans, guesses, deadline=deadline[0])
+        assert calls == ["A"]
+        assert cut.timed_out and not cut.success and set(cut.cars) == {"A"}
+        calls.clear()
+        deadline[0] = np.inf
+        out = solve_window_nash(builds, window, nows, plans, guesses, sweeps=2, kkt=False)
+    finally:
+        mp.undo()
+    assert calls == ["A", "B", "A", "B"]
+    assert not out.success and not out.timed_out and not out.response_failed
+    assert set(out.cars) == {"A", "B"}
+
+
 def test_the_car_behind_keeps_clear_of_the_car_ahead(coarse, plans) -> None:
     nows = {"A": _now(plans["A"], 0), "B": CarNow(**{**_now(plans["B"], 0).__dict__, "t": 0.5})}
     assert keep_clear("A", nows) == {"B": 0.0}
@@ -151,7 +192,10 @@ def test_mpc_nash_finishes_a_race_and_reports_its_solves(coarse) -> None:
         entry = out["cars"][car]
         assert entry["finish_rate"] == 1.0, entry["retired"]
         assert entry["replans"] >= 2
-        assert entry["fallbacks"] == 0
+        kinds = entry["fallback_kinds"]
+        assert entry["fallbacks"] == sum(kinds.values())
+        # an unconverged game's last best response may be driven; no solve failed
+        assert kinds["previous"] == kinds["plan"] == 0, kinds
         times = entry["solve_s"]
         assert 0 < times["median"] <= times["p95"] <= times["max"]
 

@@ -50,6 +50,7 @@ MPC_OPTIONS: dict[str, tuple[float, str]] = {
     "every": (50.0, "re-plan step [m]"),
     "sweeps": (4.0, "best-response sweeps before the stacked KKT stage (mpc-nash)"),
     "tol": (1e-3, "equilibrium tolerance of the sweeps [s] (x100 in m and m/s)"),
+    "budget_s": (0.0, "a re-plan's time budget [s]: no best response starts after it (0: none)"),
     "max_solve_s": (5.0, "IPOPT's wall-time limit per solve [s]"),
     "late_s": (5.0, "a re-plan that takes longer is late: the fallback [s]"),
     "margin": (0.1, "track limits narrowed by this much in the windows [m] (>= 0)"),
@@ -58,7 +59,7 @@ MPC_OPTIONS: dict[str, tuple[float, str]] = {
     "clear": (0.3, "collision ellipse widened by sqrt(1 + clear) in the windows (>= 0)"),
 }
 #: options that may be 0
-_MAY_BE_ZERO = ("margin", "clear", "kkt")
+_MAY_BE_ZERO = ("margin", "clear", "kkt", "budget_s")
 
 
 #: steps before the line under which a window that reaches the line is driven to its
@@ -134,7 +135,9 @@ def solo_plans(scenario: Scenario, progress: Progress | None = None) -> dict[str
 @dataclass
 class DriverFigures:
     """What a receding-horizon driver did: re-plans, fallbacks (a failed or late solve;
-    by kind: ``previous`` plan kept, solo ``plan`` controls), the solves' wall times
+    by kind: the car's last best ``response`` of a game that did not converge within
+    its sweeps or time budget, ``previous`` plan kept, solo ``plan`` controls), the
+    solves' wall times
     [s], the stacked KKT stages it needed, the games that failed (then the car's own
     window against the game's last prediction of the others is solved instead) and
     the window sizes [nodes] it used."""
@@ -142,7 +145,9 @@ class DriverFigures:
     solve_s: list[float] = field(default_factory=list)  # one per re-plan
     window_nodes: list[int] = field(default_factory=list)  # one per re-plan
     fallback_nodes: list[int] = field(default_factory=list)  # one per fallback
-    fallback_kinds: dict[str, int] = field(default_factory=lambda: {"previous": 0, "plan": 0})
+    fallback_kinds: dict[str, int] = field(
+        default_factory=lambda: {"response": 0, "previous": 0, "plan": 0}
+    )
     kkt_stages: int = 0
     game_failures: int = 0
     deviations: int = 0
@@ -330,6 +335,7 @@ class RecedingHorizonPolicy:
             else:
                 guesses[n] = plan_guess(self.plans[n], window, now)
         t0 = time.perf_counter()
+        deadline = t0 + self.options["budget_s"] if self.options["budget_s"] > 0 else None
         racing = [n for n, now in nows.items() if now is not None]
         deviating = self.game and self._deviating(k, nows)
         self.figures.deviations += int(deviating)
@@ -347,8 +353,10 @@ class RecedingHorizonPolicy:
                 clear=keep_clear(self.car, nows),
                 track_margin=self.options["margin"],
                 clear_margin=self.options["clear"],
+                deadline=deadline,
             )
 
+        fallback = None
         if deviating:  # the others do not play the game's prediction: own window only
             result = own_window(lambda n: self._cautious(n, nows[n], window))
         elif self.game and len(racing) == len(nows) and len(racing) > 1:
@@ -364,10 +372,17 @@ class RecedingHorizonPolicy:
                 kkt=bool(self.options["kkt"]),
                 track_margin=self.options["margin"],
                 clear_margin=self.options["clear"],
+                deadline=deadline,
             )
             self.figures.kkt_stages += int(result.kkt)
+            unconverged = not (result.success or result.kkt or result.response_failed)
             if result.success:
                 self._last_game = result
+            elif unconverged and set(result.cars) == set(racing):
+                # out of sweeps or time: the car drives its last best response (to the
+                # others' last iterates), which also predict them and warm start the
+                # next game
+                self._last_game, fallback = result, "response"
             else:  # the game failed: the car's own window, the others as the game's
                 # last prediction of them
                 self.figures.game_failures += 1
@@ -378,9 +393,12 @@ class RecedingHorizonPolicy:
         self.figures.solve_s.append(elapsed)
         self.figures.window_nodes.append(window.n_nodes)
         late = elapsed > self.options["late_s"]
-        if result.success and not late:
+        if (result.success or fallback == "response") and not late:
             self._window = result
             self._due = k + self.every
+            if fallback:
+                self.figures.fallback_nodes.append(k)
+                self.figures.fallback_kinds[fallback] += 1
             return
         self.figures.fallback_nodes.append(k)
         keeps = self._window is not None and k < self._window.window.k_end

@@ -467,11 +467,16 @@ class WindowResponse:
         guess: np.ndarray,
         duals: tuple[np.ndarray, np.ndarray] | None = None,
         clear: Mapping[str, float] | None = None,
+        deadline: float | None = None,
     ) -> tuple[CarSolution, NlpResult]:
         """Solve from ``guess`` (13, n) for window parameters ``values``
         (:func:`window_values`) and the other cars' (t, y, v) at the nodes, keeping
         clear of those ``clear`` gives 1 (default: all); with ``duals`` (lam_x, lam_g)
-        IPOPT's warm start, cold from the same point if that fails."""
+        IPOPT's warm start, cold from the same point if that fails. No retry starts
+        after ``deadline`` (a ``time.perf_counter()`` value)."""
+        def in_time() -> bool:
+            return deadline is None or time.perf_counter() < deadline
+
         clear = clear or {}
         values = np.concatenate([values, [float(clear.get(o, 1.0)) for o in self.others]])
         X, U = _unstack(guess)
@@ -487,10 +492,10 @@ class WindowResponse:
         if duals is not None:
             result = run_nlp(self.warm_nlp, w0, p, lam_x0=duals[0], lam_g0=duals[1])
             iterations = result.iterations
-        if duals is None or not result.success:
+        if duals is None or (not result.success and in_time()):
             result = run_nlp(self.nlp, w0, p)
             iterations += result.iterations
-        if not result.success and self.others:
+        if not result.success and self.others and in_time():
             # IPOPT can stop at a point of local infeasibility from a guess near another
             # car (measured: a car 0.44 s behind another before a hairpin, from the
             # previous window's guess); alone first, then from there with the others,
@@ -595,7 +600,9 @@ def window_builds(scenario: Scenario, max_solve_s: float | None = None) -> Windo
 class WindowResult:
     """A window's solution: every car's (``cars``, the window's nodes), whether it
     converged, IPOPT's status, the wall time of the solves [s] and their iterations,
-    the best-response sweeps it took and whether the stacked KKT stage was needed."""
+    the best-response sweeps it took, whether the stacked KKT stage was needed and
+    whether the deadline stopped the sweeps (then ``cars`` holds each car's last
+    response, to the others' iterates before it)."""
 
     window: Window
     cars: dict[str, CarSolution]
@@ -605,6 +612,8 @@ class WindowResult:
     iterations: int
     sweeps: int = 0
     kkt: bool = False
+    timed_out: bool = False  # the sweeps stopped at the re-plan's deadline
+    response_failed: bool = False  # a best response did not converge
 
 
 def solve_window_nash(
@@ -621,6 +630,7 @@ def solve_window_nash(
     track_margin: float = 0.0,
     clear_margin: float = 0.0,
     kkt: bool = True,
+    deadline: float | None = None,
 ) -> WindowResult:
     """The Nash game on ``window`` from the cars' states ``nows``.
 
@@ -632,7 +642,8 @@ def solve_window_nash(
     window. If ``sweeps`` sweeps do not get there, the stacked KKT conditions are
     solved from the last responses (:func:`~f1_marl.games.game.run_stages` on the
     :class:`HorizonGame`, with its cold retry), unless ``kkt`` is false (then the
-    result is not converged)."""
+    result is not converged). No response starts after ``deadline`` (a
+    ``time.perf_counter()`` value; the result is then not converged, ``timed_out``)."""
     scenario = builds.scenario
     mesh = scenario.mesh()
     t0 = time.perf_counter()
@@ -645,23 +656,30 @@ def solve_window_nash(
     }
     current = {n: np.asarray(guesses[n], float) for n in names}
     duals: dict[str, tuple[np.ndarray, np.ndarray] | None] = dict.fromkeys(names)
-    if previous is not None and previous.success:
+    if previous is not None and (previous.success or not previous.kkt):
+        # a window stopped by its deadline holds each car's last converged response,
+        # whose multipliers are as good a warm start as a converged game's
         d = window.k0 - previous.window.k0
         for n in (n for n in names if n in previous.cars):
             old = builds.response(n, previous.window.n_nodes)
             duals[n] = builds.response(n, window.n_nodes).shifted_duals(old, previous.cars[n], d)
     cars: dict[str, CarSolution] = {}
     iterations, status, done, sweep = 0, "not solved", False, 0
+    timed_out = response_failed = False
     for sweep in range(1, sweeps + 1):  # noqa: B007 (the count is reported)
         change = 0.0
         for n in names:
+            if deadline is not None and time.perf_counter() >= deadline:
+                timed_out, status = True, "deadline"
+                break
             others = {o: node_tyv(current[o]) for o in names if o != n}
             car, result = builds.response(n, window.n_nodes).solve(
-                values[n], others, current[n], duals[n], keep_clear(n, nows)
+                values[n], others, current[n], duals[n], keep_clear(n, nows), deadline
             )
             iterations += result.iterations
             status = result.status
             if not result.success:
+                response_failed = True
                 break
             new = _stack(car.states, np.vstack([car.controls, car.F_acc]))
             change = max(change, _change(current[n], new, tol))
@@ -671,9 +689,20 @@ def solve_window_nash(
                 done = True
                 break
             continue
-        break  # a response failed
-    if done or len(cars) < len(names) or not kkt:  # an equilibrium, a failed response
-        return WindowResult(window, cars, done, status, time.perf_counter() - t0, iterations, sweep)
+        break  # a response failed, or the deadline
+    if done or len(cars) < len(names) or not kkt or timed_out:
+        # an equilibrium, a failed response, the sweeps' last responses
+        return WindowResult(
+            window,
+            cars,
+            done,
+            status,
+            time.perf_counter() - t0,
+            iterations,
+            sweep,
+            timed_out=timed_out,
+            response_failed=response_failed,
+        )
     game = builds.game(window.n_nodes)
     game.set_values(values)
     kkt_cars, stages, result = run_stages(game, cars, (eps,))
@@ -713,11 +742,13 @@ def solve_window_single(
     clear: Mapping[str, float] | None = None,
     track_margin: float = 0.0,
     clear_margin: float = 0.0,
+    deadline: float | None = None,
 ) -> WindowResult:
     """Car ``car``'s optimum on ``window`` with the other cars' (t, y, v) at the nodes
     given (fixed obstacles; kept clear of where ``clear`` says 1, default all): the
     single-car receding horizon (warm started with the multipliers of a converged
-    ``previous`` window, shifted)."""
+    ``previous`` window, shifted; no retry after ``deadline``, a
+    ``time.perf_counter()`` value)."""
     scenario = builds.scenario
     t0 = time.perf_counter()
     values = window_values(
@@ -725,10 +756,10 @@ def solve_window_single(
     )
     response = builds.response(car, window.n_nodes)
     duals = None
-    if previous is not None and previous.success and car in previous.cars:
+    if previous is not None and (previous.success or not previous.kkt) and car in previous.cars:
         old = builds.response(car, previous.window.n_nodes)
         duals = response.shifted_duals(old, previous.cars[car], window.k0 - previous.window.k0)
-    solution, result = response.solve(values, others, guess, duals, clear)
+    solution, result = response.solve(values, others, guess, duals, clear, deadline)
     return WindowResult(
         window,
         {car: solution},
