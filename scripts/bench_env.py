@@ -1,6 +1,7 @@
 """Throughput of the F1 environments: the PettingZoo ParallelEnv (one race, two cars),
 the batched simulator and the SB3 VecEnv at 1, 64 and 1024 races, and PettingZoo's
-MPE2 simple_spread for comparison when it is installed.
+MPE2 simple_spread (2 agents) for comparison when it is installed (``pip install
+mpe2``), with the ratio of the two measured alternately.
 
     python scripts/bench_env.py            # full table (about a minute)
     python scripts/bench_env.py --quick    # fewer steps
@@ -108,16 +109,18 @@ def bench_vec_env(n_races: int, steps: int, seed: int = 0) -> float:
     return steps * venv.num_envs / (time.perf_counter() - t0)
 
 
-def bench_mpe2(steps: int, seed: int = 0) -> float | None:
-    """Env-steps/s of PettingZoo's MPE2 simple_spread (3 agents), or None if missing."""
+def bench_mpe2(steps: int, seed: int = 0, agents: int = 2) -> float | None:
+    """Env-steps/s of PettingZoo's MPE2 simple_spread (``agents`` agents, continuous
+    actions, constant actions as :func:`bench_parallel_env`'s loop), or None if
+    missing (``pip install mpe2``; ``simple_spread_v4`` in mpe2 1.2, ``v3`` before)."""
     try:
-        from mpe2 import simple_spread_v3
+        from mpe2 import simple_spread_v4 as spread
     except ImportError:
         try:
-            from pettingzoo.mpe import simple_spread_v3
+            from mpe2 import simple_spread_v3 as spread
         except ImportError:
             return None
-    env = simple_spread_v3.parallel_env(max_cycles=10**9, continuous_actions=True)
+    env = spread.parallel_env(N=agents, max_cycles=10**9, continuous_actions=True)
     env.reset(seed=seed)
     for agent in env.agents:
         env.action_space(agent).seed(seed)
@@ -126,6 +129,19 @@ def bench_mpe2(steps: int, seed: int = 0) -> float | None:
     for _ in range(steps):
         env.step(actions)
     return steps / (time.perf_counter() - t0)
+
+
+def against_mpe2(steps: int, rounds: int) -> tuple[float, list[float]] | None:
+    """The ParallelEnv's rate (random actions) over MPE2 simple_spread's with 2 agents,
+    measured alternately ``rounds`` times in this process: (median ratio, ratios), or
+    None without mpe2."""
+    ratios = []
+    for k in range(rounds):
+        mpe = bench_mpe2(steps, seed=k)
+        if mpe is None:
+            return None
+        ratios.append(bench_parallel_env(steps, "random", seed=k) / mpe)
+    return float(np.median(ratios)), ratios
 
 
 def best(f, repeats: int):
@@ -162,21 +178,31 @@ def main() -> None:
             rows.append((f"SB3 VecEnv, {n} races x 2 cars, random actions", rate, "agent-steps/s"))
     except ImportError:
         rows.append(("SB3 VecEnv (stable-baselines3 not installed)", float("nan"), "skipped"))
-    mpe = bench_mpe2(env_steps)
+    mpe = best(lambda: bench_mpe2(env_steps), r) if bench_mpe2(10) is not None else None
     rows.append(
         (
-            "MPE2 simple_spread, 3 agents"
+            "MPE2 simple_spread, 2 agents"
             if mpe is not None
             else "MPE2 simple_spread (not installed: skipped)",
             mpe if mpe is not None else float("nan"),
             "env-steps/s",
         )
     )
+    ratio = against_mpe2(env_steps, max(3, r))
+    if ratio is not None:
+        rows.append(
+            (
+                "ParallelEnv / MPE2 simple_spread (2 agents), alternating, median of "
+                f"{len(ratio[1])} (" + ", ".join(f"{x:.2f}" for x in ratio[1]) + ")",
+                ratio[0],
+                "x",
+            )
+        )
     print(f"machine: {machine_line()}")
     width = max(len(name) for name, _, _ in rows)
     print(f"{'benchmark':<{width}}  {'rate':>12}  unit")
     for name, rate, unit in rows:
-        shown = "-" if rate != rate else f"{rate:12,.0f}"
+        shown = "-" if rate != rate else f"{rate:12.2f}" if unit == "x" else f"{rate:12,.0f}"
         print(f"{name:<{width}}  {shown:>12}  {unit}")
 
 

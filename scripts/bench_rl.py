@@ -9,6 +9,11 @@ learner car against steps and wall time, one line per seed, with the Nash laps o
     python scripts/bench_rl.py                       # 3 seeds x 3 minutes
     python scripts/bench_rl.py --seconds 60 --docs   # and refresh docs/benchmarks.md
     python scripts/bench_rl.py --config baselines/configs/ppo-plan-selfplay.toml --docs
+    python scripts/bench_rl.py --config A.toml B.toml --seconds 120   # interleaved
+
+With several configs the seeds run interleaved (seed 0 of each config, then seed 1 of
+each, ...), so that their ratios come from one run on a shared machine; each config
+has its own table and figure.
 
 The table goes between the ``bench_rl`` markers of docs/benchmarks.md keyed by the
 config's name (``table`` for the default config), the figure to
@@ -144,31 +149,48 @@ def markdown(results: list[dict], outs: list[Path], header: str) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG))
+    parser.add_argument("--config", nargs="+", default=[str(DEFAULT_CONFIG)])
     parser.add_argument("--seconds", type=float, default=180.0, help="wall budget per seed")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--out", default="/tmp/f1_marl_bench_rl")
     parser.add_argument("--docs", action="store_true", help="refresh docs/benchmarks.md")
     args = parser.parse_args()
-    config = Path(args.config)
-    if not config.is_file():
-        parser.error(f"--config: no training config {config}")
-    default = config.resolve() == DEFAULT_CONFIG.resolve()
-    key = "table" if default else config.stem
-    outs = [Path(args.out) / f"seed_{s}" for s in range(args.seeds)]
-    results = []
-    for seed, out in enumerate(outs):
-        print(f"seed {seed}: {args.seconds:.0f} s of {config.name} into {out}", flush=True)
-        results.append(run_seed(config, seed, args.seconds, out))
-    name = "rl_learning_curves.png" if default else f"rl_learning_curves_{config.stem}.png"
-    fig = ROOT / "docs" / "figures" / name
-    figure(outs, fig, f"{config.name}, {args.seconds:.0f} s per seed")
-    text = markdown(results, outs, run_header("scripts/bench_rl.py", sys.argv[1:]))
-    text += f"\n\nFigure: `docs/figures/{name}`."
-    print(text)
-    if args.docs:
-        refresh_docs(ROOT / "docs" / "benchmarks.md", "bench_rl", key, text, "## RL training")
-    print(f"figure {fig}; finished {time.strftime('%H:%M')}")
+    configs = [Path(c) for c in args.config]
+    for config in configs:
+        if not config.is_file():
+            parser.error(f"--config: no training config {config}")
+    if len({c.stem for c in configs}) < len(configs):
+        parser.error("--config: two configs of the same name")
+    several = len(configs) > 1
+    outs = {
+        c: [Path(args.out) / (f"{c.stem}/seed_{s}" if several else f"seed_{s}")
+            for s in range(args.seeds)]
+        for c in configs
+    }
+    results: dict[Path, list[dict]] = {c: [] for c in configs}
+    for seed in range(args.seeds):
+        for config in configs:
+            out = outs[config][seed]
+            print(f"seed {seed}: {args.seconds:.0f} s of {config.name} into {out}", flush=True)
+            results[config].append(run_seed(config, seed, args.seconds, out))
+    for config in configs:
+        default = config.resolve() == DEFAULT_CONFIG.resolve()
+        key = "table" if default else config.stem
+        name = "rl_learning_curves.png" if default else f"rl_learning_curves_{config.stem}.png"
+        # the docs' figure only with --docs: a trial run must not replace a stored one
+        fig = (ROOT / "docs" / "figures" if args.docs else Path(args.out)) / name
+        figure(outs[config], fig, f"{config.name}, {args.seconds:.0f} s per seed")
+        text = markdown(results[config], outs[config], run_header("scripts/bench_rl.py", sys.argv[1:]))
+        if several:
+            text += f"\n\nConfig `{config.name}`, interleaved with " + ", ".join(
+                f"`{c.name}`" for c in configs if c != config
+            ) + " (seed by seed)."
+        text += f"\n\nFigure: `docs/figures/{name}`." if args.docs else f"\n\nFigure: `{fig}`."
+        print(text)
+        if args.docs:
+            refresh_docs(ROOT / "docs" / "benchmarks.md", "bench_rl", key, text, "## RL training")
+        print(f"figure {fig}")
+    print(f"finished {time.strftime('%H:%M')}")
 
 
 if __name__ == "__main__":

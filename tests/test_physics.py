@@ -336,3 +336,19 @@ def test_start_bounds_name_every_start_value_but_y():
     assert r["E_b"].holds(0.0) and r["E_b"].holds(P.E_b_max) and not r["E_b"].holds(-1.0)
     assert not r["phi"].holds(3.0) and not r["E_b"].holds(float("nan"))
     assert r["v"].describe() == f"({P.v_min:g}, {ph.V_PLAUSIBLE_MAX:g}]"
+
+
+def test_wake_curves_are_those_of_the_parameter_set_asked_even_when_cached() -> None:
+    """The wake curves are cached by parameter set (the scalar env's step): a copy with
+    other coefficients gets its own, and a namespace of the same numbers the same."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    p = load_vehicle("f1-2025")
+    first = wake_curve(p, "down_long")
+    assert wake_curve(p, "down_long") is first
+    q = dataclasses.replace(p, wake_down_long_t0=first.t0 + 0.25)
+    assert wake_curve(q, "down_long").t0 == pytest.approx(first.t0 + 0.25)
+    assert wake_curve(p, "down_long").t0 == first.t0
+    ns = SimpleNamespace(**dataclasses.asdict(p))
+    assert wake_curve(ns, "down_long") == first

@@ -43,11 +43,27 @@ __all__ = [
 ]
 
 
+#: (id of a parameter set, curve) -> (that set, its curve): the scalar env's step asks
+#: for the same four curves of the same cars every step, and building them from the
+#: attributes was a tenth of its time. The set is held, so its id is not reused while
+#: cached; parameter sets are not changed in place (copies are made instead).
+_CURVES: dict[tuple[int, str], tuple[Any, LongitudinalCurve | LateralCurve]] = {}
+_CURVES_MAX = 256
+
+
 def wake_curve(p: Any, curve: str) -> LongitudinalCurve | LateralCurve:
     """The coefficients of wake curve ``curve`` ("drag_long", "down_long", "drag_lat",
     "down_lat") of the car with parameters ``p`` (floats, or arrays for a batch)."""
+    key = (id(p), curve)
+    hit = _CURVES.get(key)
+    if hit is not None and hit[0] is p:
+        return hit[1]
     kind = LongitudinalCurve if curve.endswith("long") else LateralCurve
-    return kind(*(getattr(p, f"wake_{curve}_{k}") for k in kind._fields))
+    out = kind(*(getattr(p, f"wake_{curve}_{k}") for k in kind._fields))
+    if len(_CURVES) >= _CURVES_MAX:
+        _CURVES.clear()
+    _CURVES[key] = (p, out)
+    return out
 
 
 def longitudinal_gap(t_gap: Any, p: Any, v: Any = None) -> Any:
@@ -133,7 +149,10 @@ def smooth_ramp(x: Any, d: float, ops: Any = NP) -> Any:
 
 def collision_floor_on(p: Any) -> bool:
     """Whether any car of ``p`` has the collision ellipse's distance floor (> 0 m)."""
-    return bool(np.any(np.asarray(p.collision_length_min) > 0))
+    length = p.collision_length_min
+    if isinstance(length, float | int):  # one car's parameters (the scalar env's step)
+        return length > 0
+    return bool(np.any(np.asarray(length) > 0))
 
 
 def collision_time_axis(p: Any, v: Any = None, ops: Any = NP) -> Any:
