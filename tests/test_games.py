@@ -130,7 +130,7 @@ def test_nash_returns_a_start_fixed_point_only_when_verified_and_replaying(
     scenario, solvers, nash, monkeypatch
 ):
     # GameOptions.start_fixed_point: a start point that is a fixed point of the best
-    # responses is verified and replayed first, and returned (no KKT solve) only when it
+    # responses is replayed and verified first, and returned (no KKT solve) only when it
     # passes both; otherwise the KKT solve runs as without the option. Whether a given
     # mesh's start sweeps reach such a point, and whether it replays, hinges on which
     # local optima the responses find (issue 21), so the start is the KKT equilibrium (a
@@ -164,10 +164,11 @@ def test_nash_returns_a_start_fixed_point_only_when_verified_and_replaying(
     assert [a["stages"] for a in taken.meta["attempts"]] == [[]]
     assert taken.meta["polish"]["status"] in ("fixed_point", "max_sweeps")
 
-    replays["consistent"] = False  # verified, but its replay drifts: the KKT solve runs
+    replays["consistent"] = False  # its replay drifts: not verified, the KKT solve runs
     refused = solve_nash(scenario, options=options, solvers=solvers)
     first = refused.meta["attempts"][0]
     assert first["stages"] == [] and first["replay"]["consistent"] is False
+    assert first["fixed_point"] is None  # the replay is checked first
     assert refused.status == "Solve_Succeeded" and refused.meta["attempts"][1]["stages"]
     monkeypatch.setattr(strategy, "verify_equilibrium", real_verify)
     without = solve_nash(scenario, options=GameOptions(), start=dict(nash.cars), solvers=solvers)

@@ -34,8 +34,8 @@ class GameOptions:
     # 3.3 ms from its best response: not the default.
     repair_eps_schedule: Sequence[float] = (1e-6,)
     jobs: int = 1  # processes for the starts of every best response (same results)
-    # Nash: when the start point is a fixed point of the best responses, verify it first
-    # and, verified and replaying, return it without the KKT solve (status
+    # Nash: when the start point is a fixed point of the best responses, replay and
+    # verify it first and, replaying and verified, return it without the KKT solve (status
     # best_response_fixed_point; the game NLP is then not built). On by default: a
     # fixed point of every car's best response passing the verification's own test is
     # an equilibrium, and on the compact track at its default mesh (N = 430) the KKT

@@ -7,7 +7,7 @@ point, Scholtes stages, verification, repair, statistics, and the error on failu
    variables; with ``options.coarse_mesh_n``, from the same game's equilibrium on a
    coarser mesh instead (:mod:`f1_marl.games.continuation`); with
    ``options.start_fixed_point`` (Nash), a start that is a fixed point of the best
-   responses is verified and replayed first, and returned if it passes (status
+   responses is replayed and verified first, and returned if it passes (status
    :data:`FIXED_POINT`, no KKT solve);
 2. the game NLP (:class:`~f1_marl.games.game.GameNLP`) solved stage by stage over
    ``options.eps_schedule``, each stage warm-started from the previous one;
@@ -65,15 +65,13 @@ def fixed_point_solution(
     scenario: Scenario,
     cars: dict[str, CarSolution],
     solvers: ResponseSolvers,
-    options: GameOptions,
     meta: dict,
-    progress: Progress | None,
 ) -> Solution:
     """A Nash candidate from a repair's fixed point ``cars``: polished by local best
     responses (warm starts only, until no lap changes by more than ``POLISH_TOL_S``
     [s], so that every car answers the others as they finally are and the pair
-    replays consistently), then verified from ``options.verify_starts`` (the report in
-    its meta, not yet judged). Status :data:`FIXED_POINT`."""
+    replays consistently), not yet verified (:func:`verify_fixed_point`). Status
+    :data:`FIXED_POINT`."""
     polished = iterated_best_response(
         scenario,
         start=cars,
@@ -99,15 +97,23 @@ def fixed_point_solution(
             "polish": {"status": polished.status, "sweeps": polished.stats["sweeps"]},
         },
     )
+    return solution
+
+
+def verify_fixed_point(
+    solution: Solution, solvers: ResponseSolvers, options: GameOptions, progress: Progress | None
+) -> None:
+    """Verify a polished fixed point (:func:`fixed_point_solution`) from
+    ``options.verify_starts`` (the report in its meta, not yet judged)."""
     report, _ = verify_equilibrium(
         solution, solvers=solvers, starts=options.verify_starts, restarts=options.restarts
     )
     if progress:
+        polish = solution.meta["polish"]
         progress(
-            f"the fixed point (polished: {polished.status}, "
-            f"{polished.stats['sweeps']} sweeps): exploitability " + format_gains(report)
+            f"the fixed point (polished: {polish['status']}, {polish['sweeps']} sweeps): "
+            "exploitability " + format_gains(report)
         )
-    return solution
 
 
 def replay_check(solution: Solution) -> dict:
@@ -204,23 +210,27 @@ def solve_kkt_game(
     fixed: dict[str, CarSolution] | None = None  # the last repair's fixed point (Nash)
 
     def verified_fixed_point(cars: dict[str, CarSolution]) -> Solution | None:
-        """The fixed point ``cars`` as a solution if it passes the verification and
-        replays consistently in the environment (the attempt recorded either way),
-        else None."""
-        candidate = fixed_point_solution(kind, scenario, cars, solvers, options, meta, progress)
-        attempts.append({"stages": [], "fixed_point": candidate.meta["exploitability_s"]})
-        if not judge_verification(candidate, options.exploit_tol):
-            return None
+        """The fixed point ``cars`` as a solution if it replays consistently in the
+        environment and passes the verification (the attempt recorded either way),
+        else None. The replay (a fraction of a second) comes first: a fixed point that
+        does not replay is not taken whatever its verification (Catalunya: 22 s of
+        verification saved, docs/benchmarks.md)."""
+        candidate = fixed_point_solution(kind, scenario, cars, solvers, meta)
         replay = replay_check(candidate)
-        attempts[-1]["replay"] = candidate.meta["replay"] = replay
+        attempts.append({"stages": [], "fixed_point": None, "replay": replay})
+        candidate.meta["replay"] = replay
         if not replay["consistent"]:
             if progress:
                 error = replay["max_abs_lap_time_error_s"]
                 progress(
                     "the fixed point does not replay consistently in the env "
                     f"(lap error {'a car did not finish' if error is None else f'{error:.3g} s'}, "
-                    f"{replay['projections']} projected steps): not taken"
+                    f"{replay['projections']} projected steps): not taken, not verified"
                 )
+            return None
+        verify_fixed_point(candidate, solvers, options, progress)
+        attempts[-1]["fixed_point"] = candidate.meta["exploitability_s"]
+        if not judge_verification(candidate, options.exploit_tol):
             return None
         return candidate
 
