@@ -178,6 +178,8 @@ def test_the_car_behind_keeps_clear_of_the_car_ahead(coarse, plans) -> None:
         "mpc:H=1e6",
         "mpc-nash:every=-1",
         "mpc:sweeps=1.5",
+        "mpc-nash:budget_s=-1",
+        "mpc-nash:budget_s=nan",
     ],
 )
 def test_bad_options_are_spec_errors(coarse, spec) -> None:
