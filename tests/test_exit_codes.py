@@ -60,3 +60,52 @@ def test_ctrl_c_during_training_saves_the_run_and_exits_130(tmp_path):
     assert "Traceback" not in stderr and "--resume" in stderr
     assert '"interrupted": true' in stdout.splitlines()[-1]
     assert read_meta(out)["interrupted"] is True  # the model folder was saved
+
+
+def _spawned_workers(parent: int) -> list[int]:
+    """PIDs of the multiprocessing workers spawned by process ``parent`` (Linux /proc)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmdline = f.read()
+        except OSError:
+            continue
+        if ppid == parent and b"spawn_main" in cmdline:
+            out.append(int(entry))
+    return out
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs Linux /proc")
+def test_ctrl_c_reaching_only_the_workers_of_a_parallel_sweep_exits_130(tmp_path):
+    """A sweep started in the background ignores SIGINT; a Ctrl-C that reaches its
+    worker processes stops them, and the sweep then stops as interrupted (exit 130, the
+    rerun hint), not with a traceback."""
+    from f1_marl._paths import data_dir
+
+    spec = data_dir("envs") / "studies" / "smoke.toml"
+    child = subprocess.Popen(
+        [sys.executable, "-m", "f1_marl.cli", "sweep", str(spec), "--out", str(tmp_path / "s"),
+         "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1", "F1_MARL_CACHE": str(tmp_path / "cache")},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    deadline = time.monotonic() + 120
+    workers: list[int] = []
+    while len(workers) < 2 and time.monotonic() < deadline and child.poll() is None:
+        time.sleep(0.2)
+        workers = _spawned_workers(child.pid)
+    assert len(workers) == 2, child.communicate(timeout=60)
+    time.sleep(1.0)
+    for pid in workers:
+        os.kill(pid, signal.SIGINT)
+    stdout, stderr = child.communicate(timeout=120)
+    assert child.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr and "interrupted" in stderr

@@ -249,6 +249,11 @@ def _run_parallel(cases: list[Case], out_dir: Path, results: Path, bar: _Progres
                     if pending:
                         start_worker()
                 if left and not any(p.is_alive() for p, _ in workers.values()):
+                    if workers and all(p.exitcode == 0 for p, _ in workers.values()):
+                        # a worker leaves with exit code 0 only at the sentinel or on
+                        # Ctrl-C; with cases left, Ctrl-C reached the workers and not
+                        # this process (started in the background, SIGINT ignored)
+                        raise KeyboardInterrupt
                     raise RuntimeError(f"every worker process exited with {len(left)} cases left")
                 continue
             if kind == "start":
