@@ -137,10 +137,9 @@ class DriverFigures:
     """What a receding-horizon driver did: re-plans, fallbacks (a failed or late solve;
     by kind: the car's last best ``response`` of a game that did not converge within
     its sweeps or time budget, ``previous`` plan kept, solo ``plan`` controls), the
-    solves' wall times
-    [s], the stacked KKT stages it needed, the games that failed (then the car's own
-    window against the game's last prediction of the others is solved instead) and
-    the window sizes [nodes] it used."""
+    solves' wall times [s], the stacked KKT stages it needed, the games that failed
+    (then the car's own window against the game's last prediction of the others is
+    solved instead) and the window sizes [nodes] it used."""
 
     solve_s: list[float] = field(default_factory=list)  # one per re-plan
     window_nodes: list[int] = field(default_factory=list)  # one per re-plan
