@@ -103,9 +103,16 @@ def test_ctrl_c_reaching_only_the_workers_of_a_parallel_sweep_exits_130(tmp_path
         time.sleep(0.2)
         workers = _spawned_workers(child.pid)
     assert len(workers) == 2, child.communicate(timeout=60)
-    time.sleep(1.0)
-    for pid in workers:
-        os.kill(pid, signal.SIGINT)
+    # A worker ignores SIGINT as its parent does until it runs a case (the case's
+    # interrupt watch takes it), so the Ctrl-C is repeated until the sweep ends.
+    deadline = time.monotonic() + 120
+    while child.poll() is None and time.monotonic() < deadline:
+        for pid in _spawned_workers(child.pid):
+            try:
+                os.kill(pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        time.sleep(0.3)
     stdout, stderr = child.communicate(timeout=120)
     assert child.returncode == 130, (stdout, stderr)
     assert "Traceback" not in stderr and "interrupted" in stderr
