@@ -30,6 +30,19 @@ def test_replay_that_does_not_reproduce_its_solution_exits_2(tmp_path, capsys):
     assert '"consistent": false' in capsys.readouterr().out
 
 
+def _cli(args: list[str], tmp_path, sigint) -> subprocess.Popen:
+    """``f1-marl ARGS`` in a child process (text pipes, unbuffered, its own cache in
+    ``tmp_path``) whose SIGINT disposition is ``sigint``."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "f1_marl.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1", "F1_MARL_CACHE": str(tmp_path / "cache")},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, sigint),
+    )
+
+
 def test_ctrl_c_during_training_saves_the_run_and_exits_130(tmp_path):
     pytest.importorskip("stable_baselines3")
     from f1_marl.rl.config import TrainConfig, config_to_toml
@@ -41,15 +54,8 @@ def test_ctrl_c_during_training_saves_the_run_and_exits_130(tmp_path):
                       checkpoint_every=10**7, hyper=tiny)
     config.write_text(config_to_toml(cfg))
     out = tmp_path / "run"
-    child = subprocess.Popen(
-        [sys.executable, "-m", "f1_marl.cli", "train", str(config), "--out", str(out), "--json"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1", "F1_MARL_CACHE": str(tmp_path / "cache")},
-        # a run started in the background (`cmd &`) inherits SIGINT ignored: undo that
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )
+    # a run started in the background (`cmd &`) inherits SIGINT ignored: undo that
+    child = _cli(["train", str(config), "--out", str(out), "--json"], tmp_path, signal.SIG_DFL)
     deadline = time.monotonic() + 120
     while not (out / "log").exists() and time.monotonic() < deadline:  # training started
         time.sleep(0.2)
@@ -88,15 +94,8 @@ def test_ctrl_c_reaching_only_the_workers_of_a_parallel_sweep_exits_130(tmp_path
     from f1_marl._paths import data_dir
 
     spec = data_dir("envs") / "studies" / "smoke.toml"
-    child = subprocess.Popen(
-        [sys.executable, "-m", "f1_marl.cli", "sweep", str(spec), "--out", str(tmp_path / "s"),
-         "--jobs", "2"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1", "F1_MARL_CACHE": str(tmp_path / "cache")},
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
-    )
+    child = _cli(["sweep", str(spec), "--out", str(tmp_path / "s"), "--jobs", "2"], tmp_path,
+                 signal.SIG_IGN)
     deadline = time.monotonic() + 120
     workers: list[int] = []
     while len(workers) < 2 and time.monotonic() < deadline and child.poll() is None:
